@@ -1,0 +1,35 @@
+# The README's commands. Every target sets itself up; setup reinstalls only when pyproject.toml
+# changed since the last install.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup lint format test bench
+
+setup: $(STAMP)
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+# torch first, pinned to the CPU build on this disk, so the range in pyproject.toml is already met
+# and pip pulls no CUDA build.
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check torch==2.13.0
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	touch $(STAMP)
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: setup
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
+
+# pytest exits 5 when it collects no test, which fails this target: an empty run never passes.
+test: setup lint
+	$(BIN)/pytest -q -m "not expensive"
+
+bench: setup
+	$(BIN)/python scripts/bench.py --out bench.json
