@@ -1,0 +1,1 @@
+"""rl-bridge: PPO post-training of a BridgeDrive diffusion-bridge driving planner."""
