@@ -1,0 +1,62 @@
+"""Optimisation helpers shared by the pretraining and fine-tuning loops."""
+
+from __future__ import annotations
+
+import math
+import random
+import warnings
+from collections.abc import Iterable
+
+import numpy as np
+import torch
+
+from rl_bridge.errors import UserError
+
+
+def seed_everything(seed: int) -> None:
+    """The one seeding function: torch, numpy's global generator and `random`."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+class NonFiniteLossError(UserError):
+    """Too many consecutive non-finite updates: the run stops, its last good checkpoint kept."""
+
+
+class NonFiniteGuard:
+    """Skips an update whose loss or gradient is NaN/inf; stops the run after `patience` in a row.
+
+    Returns True from `step` when the optimiser should step; counts the skips so the loops can log
+    them (``train/skipped_updates``).
+    """
+
+    def __init__(self, patience: int) -> None:
+        self.patience = patience
+        self.in_a_row = 0
+        self.skipped = 0
+
+    def check(
+        self, loss: torch.Tensor, params: Iterable[torch.nn.Parameter], max_norm: float
+    ) -> bool:
+        """Clip to `max_norm`; False, with a warning, if the loss or gradients are not finite."""
+        params = [p for p in params if p.grad is not None]
+        grad_norm = torch.nn.utils.clip_grad_norm_(params, max_norm) if params else torch.zeros(())
+        self.last_grad_norm = float(grad_norm)
+        if torch.isfinite(loss) and math.isfinite(self.last_grad_norm):
+            self.in_a_row = 0
+            return True
+        self.in_a_row += 1
+        self.skipped += 1
+        warnings.warn(
+            f"non-finite loss ({float(loss):.3g}) or gradient norm ({self.last_grad_norm:.3g}): "
+            f"update skipped ({self.in_a_row} in a row)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        if self.in_a_row >= self.patience:
+            raise NonFiniteLossError(
+                f"{self.in_a_row} non-finite updates in a row; stopping (the last good checkpoint "
+                "is kept). Lower the learning rate or check the data."
+            )
+        return False

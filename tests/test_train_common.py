@@ -1,0 +1,42 @@
+"""Non-finite updates are skipped, counted, and stop the run after too many in a row."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from rl_bridge.train.common import NonFiniteGuard, NonFiniteLossError, seed_everything
+
+
+def _grads(value: float) -> list[torch.nn.Parameter]:
+    p = torch.nn.Parameter(torch.ones(3))
+    (p * value).sum().backward()
+    return [p]
+
+
+def test_finite_update_passes_and_is_clipped():
+    guard = NonFiniteGuard(patience=3)
+    params = _grads(100.0)
+    assert guard.check(torch.tensor(1.0), params, max_norm=1.0)
+    assert params[0].grad.norm() == pytest.approx(1.0, rel=1e-5)
+    assert guard.last_grad_norm == pytest.approx(100.0 * 3**0.5, rel=1e-5)
+
+
+def test_nan_loss_or_grad_is_skipped_then_stops():
+    guard = NonFiniteGuard(patience=3)
+    with pytest.warns(RuntimeWarning, match="update skipped"):
+        assert not guard.check(torch.tensor(float("nan")), _grads(1.0), 1.0)
+    with pytest.warns(RuntimeWarning):
+        assert not guard.check(torch.tensor(1.0), _grads(float("inf")), 1.0)
+    assert guard.check(torch.tensor(1.0), _grads(1.0), 1.0)  # a good update resets the streak
+    assert guard.skipped == 2
+    with pytest.warns(RuntimeWarning), pytest.raises(NonFiniteLossError, match="3 non-finite"):
+        for _ in range(3):
+            guard.check(torch.tensor(float("inf")), _grads(1.0), 1.0)
+
+
+def test_seed_everything_repeats_draws():
+    seed_everything(7)
+    a = torch.rand(2)
+    seed_everything(7)
+    assert torch.equal(a, torch.rand(2))
