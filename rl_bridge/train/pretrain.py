@@ -1,0 +1,210 @@
+"""Imitation pretraining of the bridge planner (paper Alg. 1) on expert demonstrations.
+
+Fits the plan normalisation and the K anchors on the training episodes, then trains encoder,
+denoiser and classifier with L1 bridge loss + nearest-anchor cross-entropy (weights 1 and 1),
+AdamW and cosine annealing with warm restarts. Checkpoints at every epoch end (``last``) and at
+the best validation loss (``best``); ``resume`` continues from ``last`` with optimiser, scheduler,
+counters and RNG states restored, so an interrupted run ends where an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from torchrl.record.loggers import TensorboardLogger
+from tqdm import tqdm
+
+from rl_bridge.anchors import fit_anchors, nearest_anchor
+from rl_bridge.checkpoint import (
+    Checkpoint,
+    capture_rng,
+    load_checkpoint,
+    restore_rng,
+    save_checkpoint,
+)
+from rl_bridge.config import param, save_config, to_dict
+from rl_bridge.data import DemoDataset, minibatches
+from rl_bridge.errors import CheckpointError, ConfigError
+from rl_bridge.policy import BridgePlanner, PlannerConfig
+from rl_bridge.train.common import NonFiniteGuard, seed_everything
+from rl_bridge.trajectory import PLAN_DIM, Normalizer
+
+CHECKPOINT_KIND = "pretrain"
+
+
+@dataclass
+class PretrainOptimConfig:
+    lr: float = param(3e-4, "AdamW learning rate (paper: 3e-4)", gt=0)
+    weight_decay: float = param(1e-2, "AdamW weight decay", ge=0)
+    batch_size: int = param(256, "demonstration frames per update", ge=1)
+    epochs: int = param(70, "passes over the training frames (70 ends a warm-restart cycle)", ge=1)
+    t0: int = param(10, "epochs of the first cosine cycle (CosineAnnealingWarmRestarts T_0)", ge=1)
+    t_mult: int = param(2, "growth of each next cycle (T_mult)", ge=1)
+    grad_clip: float = param(1.0, "max gradient norm", gt=0)
+    nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
+
+
+@dataclass
+class PretrainConfig:
+    data: str = param("runs/demos", "demonstration dataset directory (collect_demos.py out=)")
+    out: str = param("runs/pretrain", "run directory")
+    seed: int = param(0, "seed of the split, anchors, initialisation and batches")
+    val_fraction: float = param(0.1, "share of episodes held out for validation", gt=0, lt=1)
+    threads: int = param(2, "torch CPU threads", ge=1)
+    log_every: int = param(20, "updates between TensorBoard training scalars", ge=1)
+    val_batch: int = param(1024, "validation frames per forward pass", ge=1)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    optim: PretrainOptimConfig = field(default_factory=PretrainOptimConfig)
+
+
+def _build(cfg: PretrainConfig, train: TensorDict) -> BridgePlanner:
+    normalizer = Normalizer.fit(train["expert_plan"])
+    k = cfg.planner.n_anchors
+    if train.batch_size[0] < k:
+        raise ConfigError(
+            f"config key 'planner.n_anchors': {k} anchors need at least as many training "
+            f"frames, the dataset has {train.batch_size[0]}"
+        )
+    anchors = fit_anchors(normalizer.normalize(train["expert_plan"]), k, cfg.seed)
+    return BridgePlanner(cfg.planner, anchors, normalizer)
+
+
+@torch.no_grad()
+def validate(planner: BridgePlanner, frames: TensorDict, batch: int) -> dict[str, float]:
+    """Losses (fixed noise), classifier top-1/top-3 accuracy, plan ADE/FDE [m], speed error."""
+    planner.eval()
+    gen = torch.Generator().manual_seed(0)
+    sums: dict[str, float] = {}
+    n = frames.batch_size[0]
+    for start in range(0, n, batch):
+        part = frames[start : start + batch]
+        obs, expert = part["observation"], part["expert_plan"]
+        losses = planner.il_loss(obs, expert, generator=gen)
+        target = nearest_anchor(planner.normalize(expert), planner.anchors)
+        logits = planner.anchor_logits(planner.encode(obs))
+        top3 = logits.topk(min(3, logits.shape[-1]), dim=-1).indices
+        plan = planner.plan(obs)
+        dist = (plan[:, :-1] - expert[:, :-1]).reshape(-1, PLAN_DIM // 2, 2).norm(dim=-1)
+        stats = {
+            "loss": losses["loss"] * len(part),
+            "loss_bridge": losses["loss_bridge"] * len(part),
+            "loss_cls": losses["loss_cls"] * len(part),
+            "top1": (top3[:, 0] == target).float().sum(),
+            "top3": (top3 == target.unsqueeze(-1)).any(-1).float().sum(),
+            "ade": dist.mean(-1).sum(),
+            "fde": dist[:, -1].sum(),
+            "speed_error": (plan[:, -1] - expert[:, -1]).abs().sum(),
+        }
+        for k, v in stats.items():
+            sums[k] = sums.get(k, 0.0) + float(v)
+    planner.train()
+    return {k: v / n for k, v in sums.items()}
+
+
+def _checkpoint(
+    planner: BridgePlanner,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    cfg: PretrainConfig,
+    counters: dict[str, int],
+    best: float,
+    val: dict[str, float],
+) -> Checkpoint:
+    return Checkpoint(
+        kind=CHECKPOINT_KIND,
+        model=planner.state_dict(),
+        optimizer=optimizer.state_dict(),
+        counters=dict(counters),
+        rng=capture_rng(),
+        config=to_dict(cfg),
+        extra={"scheduler": scheduler.state_dict(), "best_val_loss": best, "val": val},
+    )
+
+
+def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
+    """Run (or resume) pretraining; returns the path of the best checkpoint."""
+    torch.set_num_threads(cfg.threads)
+    run = Path(cfg.out)
+    last_path, best_path = run / "checkpoints" / "last.pt", run / "checkpoints" / "best.pt"
+    if not resume and last_path.exists():
+        raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
+    seed_everything(cfg.seed)
+    dataset = DemoDataset.load(cfg.data)
+    dataset.check_layout((cfg.planner.net.n_tokens, cfg.planner.net.n_features), PLAN_DIM)
+    train, val = dataset.split(cfg.val_fraction, cfg.seed)
+    planner = _build(cfg, train)
+    optimizer = torch.optim.AdamW(
+        planner.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay
+    )
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
+        optimizer, T_0=cfg.optim.t0, T_mult=cfg.optim.t_mult
+    )
+    counters = {"epoch": 0, "step": 0}
+    best = float("inf")
+    if resume:
+        if not last_path.exists():
+            raise CheckpointError(f"--resume: {last_path} does not exist")
+        ckpt = load_checkpoint(last_path, kind=CHECKPOINT_KIND)
+        planner.load_state_dict(ckpt.model)
+        optimizer.load_state_dict(ckpt.optimizer)
+        scheduler.load_state_dict(ckpt.extra["scheduler"])
+        counters.update(ckpt.counters)
+        best = ckpt.extra["best_val_loss"]
+        restore_rng(ckpt.rng)
+    save_config(cfg, run)
+    logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
+    guard = NonFiniteGuard(cfg.optim.nonfinite_patience)
+    steps_per_epoch = -(-train.batch_size[0] // cfg.optim.batch_size)
+    print(
+        f"pretrain: {train.batch_size[0]} train / {val.batch_size[0]} val frames, "
+        f"{sum(p.numel() for p in planner.parameters())} parameters, "
+        f"{cfg.optim.epochs} epochs x {steps_per_epoch} updates",
+        flush=True,
+    )
+    bar = tqdm(total=cfg.optim.epochs, initial=counters["epoch"], desc="pretrain", unit="epoch")
+    start = time.monotonic()
+    while counters["epoch"] < cfg.optim.epochs:
+        epoch = counters["epoch"]
+        for i, batch in enumerate(
+            minibatches(train, cfg.optim.batch_size, torch.default_generator)
+        ):
+            losses = planner.il_loss(batch["observation"], batch["expert_plan"])
+            loss = losses["loss"]
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if guard.check(loss, planner.parameters(), cfg.optim.grad_clip):
+                optimizer.step()
+            scheduler.step(epoch + (i + 1) / steps_per_epoch)
+            counters["step"] += 1
+            if counters["step"] % cfg.log_every == 0:
+                step = counters["step"]
+                logger.log_scalar("losses/total", loss.item(), step)
+                logger.log_scalar("losses/bridge_l1", losses["loss_bridge"].item(), step)
+                logger.log_scalar("losses/anchor_ce", losses["loss_cls"].item(), step)
+                logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step)
+                logger.log_scalar("train/grad_norm", guard.last_grad_norm, step)
+                logger.log_scalar("train/skipped_updates", guard.skipped, step)
+        counters["epoch"] += 1
+        metrics = validate(planner, val, cfg.val_batch)
+        for k, v in metrics.items():
+            logger.log_scalar(f"val/{k}", v, counters["step"])
+        logger.log_scalar("train/elapsed_s", time.monotonic() - start, counters["step"])
+        improved = metrics["loss"] < best
+        best = min(best, metrics["loss"])
+        ckpt = _checkpoint(planner, optimizer, scheduler, cfg, counters, best, metrics)
+        save_checkpoint(last_path, ckpt)
+        if improved:
+            save_checkpoint(best_path, ckpt)
+        bar.update(1)
+        bar.set_postfix(
+            val_loss=f"{metrics['loss']:.3f}",
+            top1=f"{metrics['top1']:.2f}",
+            ade=f"{metrics['ade']:.2f}",
+        )
+    bar.close()
+    logger.experiment.flush()
+    return best_path

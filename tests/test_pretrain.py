@@ -1,0 +1,99 @@
+"""A tiny pretraining run: loss goes down, checkpoints load and plan, resume is exact."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.config import from_dict, load_config
+from rl_bridge.data import write_dataset
+from rl_bridge.errors import ConfigError, DatasetError
+from rl_bridge.policy import BridgePlanner
+from rl_bridge.train.pretrain import PretrainConfig, pretrain
+
+TINY = [
+    "planner.n_anchors=6",
+    "planner.n_steps=4",
+    "planner.net.d_model=16",
+    "planner.net.heads=2",
+    "planner.net.time_features=8",
+    "planner.net.critic_hidden=8",
+    "optim.batch_size=32",
+    "optim.lr=3e-3",
+    "optim.t0=2",
+    "log_every=1",
+    "threads=1",
+]
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory) -> Path:
+    """Plans that depend on the observation: the lateral offset follows feature 1 of row 1."""
+    gen = torch.Generator().manual_seed(0)
+    n = 320
+    obs = torch.randn(n, 11, 8, generator=gen)
+    obs[..., 0] = 1.0
+    xs = torch.arange(1, 11).float() * 5.0
+    lateral = obs[:, 1, 1:2].sign() * 3.5 * (xs / 50.0)
+    path = torch.stack([xs.expand(n, -1), lateral], dim=-1).reshape(n, 20)
+    speed = 20.0 + 5.0 * obs[:, 0, 2:3]
+    frames = TensorDict(
+        {
+            "observation": obs,
+            "expert_plan": torch.cat([path, speed], dim=-1),
+            "temporal": torch.zeros(n, 10, 2),
+            "episode": torch.arange(n) // 16,
+            "step": torch.arange(n) % 16,
+            "seed": torch.arange(n) // 16,
+            "family": torch.zeros(n, dtype=torch.long),
+        },
+        batch_size=[n],
+    )
+    return write_dataset(tmp_path_factory.mktemp("demos") / "d", frames, {})
+
+
+def _cfg(demos: Path, out: Path, *extra: str) -> PretrainConfig:
+    return load_config(PretrainConfig, None, [*TINY, f"data={demos}", f"out={out}", *extra])
+
+
+def test_loss_goes_down_and_checkpoint_plans(demos, tmp_path):
+    early = pretrain(_cfg(demos, tmp_path / "early", "optim.epochs=1"))
+    best = pretrain(_cfg(demos, tmp_path / "run", "optim.epochs=6"))
+    run = tmp_path / "run"
+    assert (run / "config.yaml").is_file()
+    assert list((run / "tensorboard").iterdir())
+    last = load_checkpoint(run / "checkpoints" / "last.pt", kind="pretrain")
+    assert last.counters["epoch"] == 6
+    assert load_checkpoint(best).extra["val"]["loss"] < load_checkpoint(early).extra["val"]["loss"]
+    cfg = from_dict(PretrainConfig, last.config)
+    planner = BridgePlanner.from_state_dict(cfg.planner, load_checkpoint(best).model)
+    plans = planner.plan(torch.zeros(3, 11, 8))
+    assert plans.shape == (3, 21) and torch.isfinite(plans).all()
+
+
+def test_resume_continues_exactly(demos, tmp_path):
+    pretrain(_cfg(demos, tmp_path / "straight", "optim.epochs=3"))
+    pretrain(_cfg(demos, tmp_path / "cut", "optim.epochs=2"))
+    saved = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")
+    pretrain(_cfg(demos, tmp_path / "cut", "optim.epochs=3"), resume=True)
+    a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
+    b = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")
+    assert b.counters == a.counters
+    assert b.counters["step"] == saved.counters["step"] * 3 // 2
+    for key, value in a.model.items():
+        assert torch.equal(value, b.model[key]), key
+    assert torch.equal(a.optimizer["state"][0]["exp_avg"], b.optimizer["state"][0]["exp_avg"])
+
+
+def test_refuses_to_overwrite_and_bad_inputs(demos, tmp_path):
+    pretrain(_cfg(demos, tmp_path / "run", "optim.epochs=1"))
+    with pytest.raises(ConfigError, match="already holds a run"):
+        pretrain(_cfg(demos, tmp_path / "run", "optim.epochs=1"))
+    with pytest.raises(DatasetError, match="does not exist"):
+        pretrain(_cfg(tmp_path / "missing", tmp_path / "other"))
+    with pytest.raises(DatasetError, match="does not match"):
+        pretrain(_cfg(demos, tmp_path / "other", "planner.net.n_features=9"))
