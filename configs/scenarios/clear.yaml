@@ -1,0 +1,14 @@
+# clear (in-distribution): one or two slow leads, oncoming traffic far away; the expert overtakes at once.
+name: clear
+route_length: 800.0
+time_limit: 50.0
+speed_limit: 25.0
+ego_speed: [18.0, 25.0]
+lead_count: [1, 2]
+lead_speed: [6.0, 10.0]
+lead_gap: [60.0, 100.0]
+lead_spacing: [12.0, 20.0]
+oncoming_count: [0, 2]
+oncoming_speed: [15.0, 25.0]
+oncoming_first_meet: [16.0, 25.0]
+oncoming_gap: [100.0, 300.0]
