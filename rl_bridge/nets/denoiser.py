@@ -1,0 +1,95 @@
+"""Denoiser x_theta(x_t, t, x_T, z): predicts the clean plan x_0 from a noisy plan on the bridge.
+
+Shapes:
+    B: batch, D: plan dim (21), P: plan tokens (11: ten path points and the speed),
+    N: scene rows, d: d_model, H: heads, dh = d / H.
+    x_t, x_T, output x0_hat: (B, D), normalised; t: float, or (B,) or (B, 1) tensor in [0, T].
+    SceneCache.kv: per block a pair (B, H, N, dh); SceneCache.mask: (B, N) bool.
+
+Token i < 10 carries path point i of x_t and of the anchor x_T, token 10 their speeds; the
+tokens attend to each other, cross-attend to the scene and are FiLM-modulated by the time.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from rl_bridge.nets.config import NetConfig
+from rl_bridge.nets.encoder import Scene
+from rl_bridge.nets.layers import Attention, FiLM, KeysValues, TimeEmbedding, feed_forward
+from rl_bridge.trajectory import N_POINTS, PLAN_DIM
+
+N_PLAN_TOKENS = N_POINTS + 1
+
+
+class SceneCache(NamedTuple):
+    """The scene projected into every cross-attention block: computed once per plan."""
+
+    kv: tuple[KeysValues, ...]  # one (keys, values) per block, each (B, H, N, dh)
+    mask: Tensor  # (B, N) bool
+
+    def repeat_interleave(self, k: int) -> SceneCache:
+        """Each scene k times in a row, (B, ...) -> (B k, ...)."""
+        kv = tuple(
+            (key.repeat_interleave(k, 0), val.repeat_interleave(k, 0)) for key, val in self.kv
+        )
+        return SceneCache(kv, self.mask.repeat_interleave(k, 0))
+
+
+def plan_tokens(x: Tensor) -> Tensor:
+    """(B, 21) -> (B, 11, 2): ten (x, y) points, then (v, 0)."""
+    return F.pad(x, (0, 1)).unflatten(-1, (N_PLAN_TOKENS, 2))
+
+
+class _DenoiserBlock(nn.Module):
+    def __init__(self, cfg: NetConfig) -> None:
+        super().__init__()
+        d = cfg.d_model
+        self.norm_self = nn.LayerNorm(d)
+        self.self_attn = Attention(d, cfg.heads, cfg.dropout)
+        self.norm_cross = nn.LayerNorm(d)
+        self.cross_attn = Attention(d, cfg.heads, cfg.dropout)
+        self.norm_ff = nn.LayerNorm(d, elementwise_affine=False)  # FiLM supplies scale and shift
+        self.film = FiLM(d, d)
+        self.ff = feed_forward(d, cfg.mlp_ratio, cfg.dropout)
+
+    def forward(self, h: Tensor, temb: Tensor, kv: KeysValues, mask: Tensor) -> Tensor:
+        x = self.norm_self(h)
+        h = h + self.self_attn(x, x)
+        h = h + self.cross_attn.attend(self.norm_cross(h), kv, mask)
+        return h + self.ff(self.film(self.norm_ff(h), temb))
+
+
+class Denoiser(nn.Module):
+    """Lean transformer denoiser (DESIGN.md "Performance budget"): d_model 64, one block."""
+
+    def __init__(self, cfg: NetConfig) -> None:
+        super().__init__()
+        d = cfg.d_model
+        self.embed = nn.Linear(4, d)  # (x_t token, x_T token) features
+        self.pos = nn.Parameter(torch.zeros(N_PLAN_TOKENS, d).normal_(std=0.02))
+        self.time = TimeEmbedding(cfg.time_features, d)
+        self.blocks = nn.ModuleList(_DenoiserBlock(cfg) for _ in range(cfg.denoiser_layers))
+        self.norm = nn.LayerNorm(d)
+        self.head = nn.Linear(d, 2)
+
+    def cache(self, scene: Scene) -> SceneCache:
+        """Projects the scene into each block's cross-attention keys and values."""
+        kv = tuple(block.cross_attn.keys_values(scene.tokens) for block in self.blocks)
+        return SceneCache(kv, scene.mask)
+
+    def forward(self, x_t: Tensor, t: float | Tensor, x_T: Tensor, cache: SceneCache) -> Tensor:
+        """x_t (B, D), t float or (B,), x_T (B, D), cache of B scenes -> x0_hat (B, D)."""
+        if isinstance(t, Tensor):
+            t = t.reshape(-1).expand(x_t.shape[0])
+        else:
+            t = x_t.new_full((x_t.shape[0],), t)
+        temb = self.time(t)
+        h = self.embed(torch.cat([plan_tokens(x_t), plan_tokens(x_T)], dim=-1)) + self.pos
+        for block, kv in zip(self.blocks, cache.kv, strict=True):
+            h = block(h, temb, kv, cache.mask)
+        return self.head(self.norm(h)).flatten(-2)[:, :PLAN_DIM]
