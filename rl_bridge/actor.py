@@ -1,0 +1,169 @@
+"""The planner as a stochastic torchrl actor: anchor ~ Categorical, then a Gaussian bridge chain.
+
+One planning step samples the anchor index k ~ Categorical(h_phi(z)) and runs the bridge with
+eta = 1 (the exact bridge posterior) and a std floor, so every transition is a Gaussian with an
+exact log-density. The last K_ft transitions belong to the trainable planner and get a PPO term
+each; the earlier ones run a frozen copy of the pretrained planner. Under
+``set_exploration_type(DETERMINISTIC)`` (or no exploration context) the actor is the pretrained
+procedure: classifier argmax and the eta = 0 chain.
+
+Shapes:
+    B: planning steps (flattened batch), N, F: observation rows and features, D: plan dim (21),
+    S: bridge steps (20), K: K_ft fine-tuned transitions.
+    observation (..., N, F) -> action (..., D) raw; anchor (...,) int64; chain (..., K + 1, D)
+    normalised states entering and leaving the fine-tuned window; action_log_prob (..., 1 + K).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import Tensor, nn
+from torchrl.envs.utils import ExplorationType, exploration_type
+
+from rl_bridge import keys
+from rl_bridge.bridge import bridge_step, transition_log_prob
+from rl_bridge.config import param
+from rl_bridge.errors import ConfigError
+from rl_bridge.nets import Critic
+from rl_bridge.policy import BridgePlanner
+
+
+@dataclass
+class ActorConfig:
+    finetune_steps: int = param(
+        20, "K_ft: the last bridge transitions that are fine-tuned (a PPO term each)", ge=1
+    )
+    eta: float = param(1.0, "bridge stochasticity while exploring (1: exact posterior)", gt=0)
+    min_std_sample: float = param(0.1, "std floor of sampled transitions (normalised)", ge=0)
+    min_std_logprob: float = param(0.1, "std floor when evaluating log-probs (normalised)", gt=0)
+
+
+class BridgeActor(TensorDictModuleBase):
+    """Writes action, anchor, chain and per-decision log-probs; recomputes log-probs in batch."""
+
+    def __init__(
+        self, planner: BridgePlanner, cfg: ActorConfig, reference: BridgePlanner | None = None
+    ) -> None:
+        super().__init__()
+        self.in_keys = [keys.OBSERVATION]
+        self.out_keys = [keys.ACTION, keys.ANCHOR, keys.CHAIN, keys.LOG_PROB]
+        n_steps = planner.cfg.n_steps
+        if cfg.finetune_steps > n_steps:
+            raise ConfigError(
+                f"config key 'actor.finetune_steps': {cfg.finetune_steps} exceeds the planner's "
+                f"{n_steps} bridge steps"
+            )
+        self.cfg = cfg
+        self.planner = planner
+        self.first_tuned = n_steps - cfg.finetune_steps
+        if self.first_tuned and reference is None:
+            reference = copy.deepcopy(planner)
+        self.reference = reference.requires_grad_(False).eval() if self.first_tuned else None
+        times = torch.tensor(planner.times)
+        self.register_buffer("t_from", times[self.first_tuned : -1].clone(), persistent=False)
+        self.register_buffer("t_to", times[self.first_tuned + 1 :].clone(), persistent=False)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        obs = td.get(keys.OBSERVATION)
+        lead = obs.shape[:-2]
+        stochastic = exploration_type() == ExplorationType.RANDOM
+        with torch.no_grad():
+            out = self.act(obs.reshape(-1, *obs.shape[-2:]), stochastic)
+        for key, value in out.items():
+            td.set(key, value.reshape(*lead, *value.shape[1:]) if lead else value[0])
+        return td
+
+    def act(
+        self, obs: Tensor, stochastic: bool, generator: torch.Generator | None = None
+    ) -> dict[str, Tensor]:
+        """obs (B, N, F) -> {action, anchor, chain, action_log_prob}; the chain loop of a plan."""
+        planner, cfg = self.planner, self.cfg
+        ctx = planner.encode(obs)
+        ref_ctx = self.reference.encode(obs) if self.reference is not None else None
+        logits = planner.anchor_logits(ctx)
+        if stochastic:
+            probs = logits.softmax(-1)
+            anchor = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
+        else:
+            anchor = logits.argmax(-1)
+        log_probs = [logits.log_softmax(-1).gather(-1, anchor.unsqueeze(-1)).squeeze(-1)]
+        eta, floor = (cfg.eta, cfg.min_std_sample) if stochastic else (0.0, 0.0)
+        x_T = planner.anchors[anchor]
+        x = x_T
+        states = []
+        for i, (t, s) in enumerate(zip(planner.times[:-1], planner.times[1:], strict=True)):
+            tuned = i >= self.first_tuned
+            net, net_ctx = (planner, ctx) if tuned else (self.reference, ref_ctx)
+            if i == self.first_tuned:
+                states.append(x)
+            x0_hat = net.denoise(net_ctx, x, t, x_T)
+            x_next, mean, std = bridge_step(
+                planner.schedule, x, t, s, x0_hat, x_T, eta, min_std=floor, generator=generator
+            )
+            if tuned:
+                log_probs.append(
+                    transition_log_prob(x_next, mean, std.clamp_min(cfg.min_std_logprob))
+                )
+                states.append(x_next)
+            x = x_next
+        return {
+            keys.ACTION: planner.denormalize(x),
+            keys.ANCHOR: anchor,
+            keys.CHAIN: torch.stack(states, 1),
+            keys.LOG_PROB: torch.stack(log_probs, -1),
+        }
+
+    def evaluate(self, obs: Tensor, anchor: Tensor, chain: Tensor) -> tuple[Tensor, Tensor]:
+        """Log-probs (B, 1 + K) of stored decisions under the current weights, and the anchor
+        distribution's entropy (B,); all K transitions go through the denoiser in one batch.
+
+        obs (B, N, F), anchor (B,), chain (B, K + 1, D).
+        """
+        planner, cfg = self.planner, self.cfg
+        b, k = chain.shape[0], chain.shape[1] - 1
+        ctx = planner.encode(obs)
+        logits = planner.anchor_logits(ctx)
+        log_softmax = logits.log_softmax(-1)
+        entropy = -(log_softmax.exp() * log_softmax).sum(-1)
+        anchor_lp = log_softmax.gather(-1, anchor.unsqueeze(-1))
+        x_T = planner.anchors[anchor].repeat_interleave(k, 0)
+        x_t = chain[:, :-1].reshape(b * k, -1)
+        x_s = chain[:, 1:].reshape(b * k, -1)
+        t = self.t_from.repeat(b).unsqueeze(-1)
+        s = self.t_to.repeat(b).unsqueeze(-1)
+        x0_hat = planner.denoise(ctx.repeat_interleave(k), x_t, t, x_T)
+        _, mean, std = bridge_step(
+            planner.schedule,
+            x_t,
+            t,
+            s,
+            x0_hat,
+            x_T,
+            cfg.eta,
+            torch.zeros_like(x_t),
+            cfg.min_std_sample,
+        )
+        step_lp = transition_log_prob(x_s, mean, std.clamp_min(cfg.min_std_logprob))
+        return torch.cat([anchor_lp, step_lp.reshape(b, k)], -1), entropy
+
+
+class ValueNet(nn.Module):
+    """A separate critic V(s): its own scene encoder (initialised from the planner's) and head.
+
+    Separate so that value-loss gradients never move the features the planner plans with.
+    """
+
+    def __init__(self, planner: BridgePlanner) -> None:
+        super().__init__()
+        self.encoder = copy.deepcopy(planner.encoder).requires_grad_(True)
+        self.head = Critic(planner.cfg.net)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        """obs (..., N, F) -> values (...)."""
+        flat = obs.reshape(-1, *obs.shape[-2:])
+        return self.head(self.encoder(flat)).reshape(obs.shape[:-2])

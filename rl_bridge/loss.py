@@ -1,0 +1,88 @@
+"""PPO for the bridge actor, in torchrl's LossModule style, with the imitation regulariser.
+
+Per planning step the objective has one clipped ratio per decision: the anchor choice and each
+fine-tuned bridge transition, all sharing the step's advantage. The critic is separate. Every
+forward also draws a batch of demonstrations and adds lambda_IL x (bridge L1 + classifier CE), so
+the in-distribution skill is held while PPO changes the out-of-distribution behaviour.
+
+Shapes: B planning steps in the minibatch, K fine-tuned transitions, J = 1 + K decisions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule
+from torchrl.objectives import LossModule
+
+from rl_bridge import keys
+from rl_bridge.actor import BridgeActor
+from rl_bridge.config import param
+from rl_bridge.ppo_math import clip_schedule, clipped_objective
+
+
+@dataclass
+class PPOLossConfig:
+    clip_anchor: float = param(0.2, "clip range of the anchor choice's ratio", gt=0)
+    clip_first: float = param(0.001, "clip range of the noisiest fine-tuned transition", gt=0)
+    clip_last: float = param(0.01, "clip range of the last transition (geometric in between)", gt=0)
+    value_coef: float = param(0.5, "weight of the critic's squared error", ge=0)
+    entropy_coef: float = param(0.01, "weight of the anchor distribution's entropy bonus", ge=0)
+    il_coef: float = param(1.0, "lambda_IL: weight of the imitation loss on demonstrations", ge=0)
+    normalize_advantage: bool = param(True, "z-score advantages within each minibatch")
+
+
+class BridgePPOLoss(LossModule):
+    """Returns loss_objective, loss_critic, loss_entropy, loss_il and per-decision diagnostics.
+
+    `demos` yields demonstration TensorDicts (observation, expert_plan); None disables the
+    imitation term (as does il_coef = 0).
+    """
+
+    def __init__(
+        self,
+        actor: BridgeActor,
+        critic: TensorDictModule,
+        cfg: PPOLossConfig,
+        demos: Callable[[], TensorDictBase] | None = None,
+    ) -> None:
+        super().__init__()
+        self.actor = actor
+        self.critic = critic
+        self.cfg = cfg
+        self.demos = demos
+        steps = clip_schedule(actor.cfg.finetune_steps, cfg.clip_first, cfg.clip_last)
+        self.register_buffer("clip", torch.cat([torch.tensor([cfg.clip_anchor]), steps]))
+
+    def forward(self, td: TensorDictBase) -> TensorDict:
+        cfg = self.cfg
+        log_prob, entropy = self.actor.evaluate(
+            td.get(keys.OBSERVATION), td.get(keys.ANCHOR), td.get(keys.CHAIN)
+        )
+        advantage = td.get(keys.ADVANTAGE).reshape(-1)
+        if cfg.normalize_advantage and advantage.numel() > 1:
+            advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-8)
+        loss_objective, clip_fraction, approx_kl = clipped_objective(
+            log_prob, td.get(keys.LOG_PROB), advantage, self.clip
+        )
+        value = self.critic(td.select(keys.OBSERVATION).copy()).get(keys.VALUE).reshape(-1)
+        target = td.get(keys.VALUE_TARGET).reshape(-1)
+        loss_critic = cfg.value_coef * (value - target).square().mean()
+        out = {
+            "loss_objective": loss_objective,
+            "loss_critic": loss_critic,
+            "loss_entropy": -cfg.entropy_coef * entropy.mean(),
+            "anchor_entropy": entropy.mean().detach(),
+            "clip_fraction": clip_fraction,
+            "approx_kl": approx_kl,
+        }
+        if self.demos is not None and cfg.il_coef > 0:
+            demo = self.demos()
+            il = self.actor.planner.il_loss(demo.get(keys.OBSERVATION), demo.get("expert_plan"))
+            out["loss_il"] = cfg.il_coef * il["loss"]
+            out["il_bridge"] = il["loss_bridge"].detach()
+            out["il_cls"] = il["loss_cls"].detach()
+        return TensorDict(out, batch_size=[])
