@@ -4,7 +4,7 @@ Shapes:
     B: batch, D: plan dim (21), P: plan tokens (11: ten path points and the speed),
     N: scene rows, d: d_model, H: heads, dh = d / H.
     x_t, x_T, output x0_hat: (B, D), normalised; t: float, or (B,) or (B, 1) tensor in [0, T].
-    SceneCache.kv: per block a pair (B, H, N, dh); SceneCache.mask: (B, N) bool.
+    SceneCache.kv: per block a pair (B, H, N, dh); SceneCache.bias: (B, 1, 1, N), 0 or -inf.
 
 Token i < 10 carries path point i of x_t and of the anchor x_T, token 10 their speeds; the
 tokens attend to each other, cross-attend to the scene and are FiLM-modulated by the time.
@@ -30,14 +30,14 @@ class SceneCache(NamedTuple):
     """The scene projected into every cross-attention block: computed once per plan."""
 
     kv: tuple[KeysValues, ...]  # one (keys, values) per block, each (B, H, N, dh)
-    mask: Tensor  # (B, N) bool
+    bias: Tensor  # (B, 1, 1, N): absent vehicles masked out
 
     def repeat_interleave(self, k: int) -> SceneCache:
         """Each scene k times in a row, (B, ...) -> (B k, ...)."""
         kv = tuple(
             (key.repeat_interleave(k, 0), val.repeat_interleave(k, 0)) for key, val in self.kv
         )
-        return SceneCache(kv, self.mask.repeat_interleave(k, 0))
+        return SceneCache(kv, self.bias.repeat_interleave(k, 0))
 
 
 def plan_tokens(x: Tensor) -> Tensor:
@@ -57,10 +57,10 @@ class _DenoiserBlock(nn.Module):
         self.film = FiLM(d, d)
         self.ff = feed_forward(d, cfg.mlp_ratio, cfg.dropout)
 
-    def forward(self, h: Tensor, temb: Tensor, kv: KeysValues, mask: Tensor) -> Tensor:
+    def forward(self, h: Tensor, temb: Tensor, kv: KeysValues, bias: Tensor) -> Tensor:
         x = self.norm_self(h)
         h = h + self.self_attn(x, x)
-        h = h + self.cross_attn.attend(self.norm_cross(h), kv, mask)
+        h = h + self.cross_attn.attend(self.norm_cross(h), kv, bias)
         return h + self.ff(self.film(self.norm_ff(h), temb))
 
 
@@ -80,7 +80,7 @@ class Denoiser(nn.Module):
     def cache(self, scene: Scene) -> SceneCache:
         """Projects the scene into each block's cross-attention keys and values."""
         kv = tuple(block.cross_attn.keys_values(scene.tokens) for block in self.blocks)
-        return SceneCache(kv, scene.mask)
+        return SceneCache(kv, scene.bias)
 
     def forward(self, x_t: Tensor, t: float | Tensor, x_T: Tensor, cache: SceneCache) -> Tensor:
         """x_t (B, D), t float or (B,), x_T (B, D), cache of B scenes -> x0_hat (B, D)."""
@@ -91,5 +91,5 @@ class Denoiser(nn.Module):
         temb = self.time(t)
         h = self.embed(torch.cat([plan_tokens(x_t), plan_tokens(x_T)], dim=-1)) + self.pos
         for block, kv in zip(self.blocks, cache.kv, strict=True):
-            h = block(h, temb, kv, cache.mask)
+            h = block(h, temb, kv, cache.bias)
         return self.head(self.norm(h)).flatten(-2)[:, :PLAN_DIM]

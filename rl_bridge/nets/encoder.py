@@ -3,7 +3,8 @@
 Shapes:
     B: batch, N: observation rows (n_tokens, 11: the ego then the nearest vehicles),
     F: features per row (n_features, 8; feature 0 is presence), d: d_model.
-    obs: (B, N, F) float32; Scene.tokens: (B, N, d); Scene.mask: (B, N) bool, True where present.
+    obs: (B, N, F) float32; Scene.tokens: (B, N, d); Scene.mask: (B, N) bool, True where present;
+    Scene.bias: (B, 1, 1, N), the mask as an additive attention bias (0 or -inf).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import torch
 from torch import Tensor, nn
 
 from rl_bridge.nets.config import NetConfig
-from rl_bridge.nets.layers import Attention, feed_forward
+from rl_bridge.nets.layers import Attention, attention_bias, feed_forward
 
 
 class Scene(NamedTuple):
@@ -22,10 +23,11 @@ class Scene(NamedTuple):
 
     tokens: Tensor  # (B, N, d)
     mask: Tensor  # (B, N) bool
+    bias: Tensor  # (B, 1, 1, N)
 
     def repeat_interleave(self, k: int) -> Scene:
         """Each scene k times in a row, (B, ...) -> (B k, ...): one copy per candidate anchor."""
-        return Scene(self.tokens.repeat_interleave(k, 0), self.mask.repeat_interleave(k, 0))
+        return Scene(*(v.repeat_interleave(k, 0) for v in self))
 
 
 class _EncoderBlock(nn.Module):
@@ -36,9 +38,9 @@ class _EncoderBlock(nn.Module):
         self.norm_ff = nn.LayerNorm(cfg.d_model)
         self.ff = feed_forward(cfg.d_model, cfg.mlp_ratio, cfg.dropout)
 
-    def forward(self, h: Tensor, mask: Tensor) -> Tensor:
+    def forward(self, h: Tensor, bias: Tensor) -> Tensor:
         x = self.norm_attn(h)
-        h = h + self.attn(x, x, mask)
+        h = h + self.attn(x, x, bias)
         return h + self.ff(self.norm_ff(h))
 
 
@@ -61,13 +63,14 @@ class SceneEncoder(nn.Module):
         self.norm = nn.LayerNorm(cfg.d_model)
 
     def forward(self, obs: Tensor) -> Scene:
-        """obs (B, N, F) -> Scene(tokens (B, N, d), mask (B, N))."""
+        """obs (B, N, F) -> Scene(tokens (B, N, d), mask (B, N), bias (B, 1, 1, N))."""
         if obs.ndim != 3 or obs.shape[1:] != (self.n_tokens, self.n_features):
             expected = (self.n_tokens, self.n_features)
             raise ValueError(f"observation must be (B, *{expected}), got {tuple(obs.shape)}")
         mask = obs[..., 0] > 0.5
         mask[:, 0] = True  # the ego is always present
+        bias = attention_bias(mask, obs.dtype)
         h = self.embed(obs) + self.type_embed[self.token_type]
         for block in self.blocks:
-            h = block(h, mask)
-        return Scene(self.norm(h), mask)
+            h = block(h, bias)
+        return Scene(self.norm(h), mask, bias)

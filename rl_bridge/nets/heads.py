@@ -27,7 +27,7 @@ class _QueryBlock(nn.Module):
         self.ff = feed_forward(cfg.d_model, cfg.mlp_ratio, cfg.dropout)
 
     def forward(self, h: Tensor, scene: Scene) -> Tensor:
-        h = h + self.cross_attn(self.norm_cross(h), scene.tokens, scene.mask)
+        h = h + self.cross_attn(self.norm_cross(h), scene.tokens, scene.bias)
         return h + self.ff(self.norm_ff(h))
 
 

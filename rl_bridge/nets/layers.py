@@ -2,7 +2,8 @@
 
 Shapes:
     B: batch, L: query tokens, M: key tokens (scene rows), d: d_model, H: heads, dh = d / H.
-    kv: a pair (keys, values), each (B, H, M, dh); mask: (B, M) bool, True where a token exists.
+    kv: a pair (keys, values), each (B, H, M, dh); mask: (B, M) bool, True where a token exists;
+    bias: (B, 1, 1, M) additive attention bias, 0 where a token exists and -inf where it does not.
 """
 
 from __future__ import annotations
@@ -14,6 +15,12 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 KeysValues = tuple[Tensor, Tensor]
+
+
+def attention_bias(mask: Tensor, dtype: torch.dtype) -> Tensor:
+    """mask (B, M) bool -> bias (B, 1, 1, M): computed once per scene, added at every attention."""
+    bias = torch.zeros(mask.shape, dtype=dtype, device=mask.device)
+    return bias.masked_fill(~mask, float("-inf"))[:, None, None, :]
 
 
 class Attention(nn.Module):
@@ -36,8 +43,8 @@ class Attention(nn.Module):
         k, v = self.kv(context).unflatten(-1, (2, self.heads, -1)).permute(2, 0, 3, 1, 4)
         return k, v
 
-    def attend(self, x: Tensor, kv: KeysValues, mask: Tensor | None = None) -> Tensor:
-        """Queries from x (B, L, d) over kv; mask (B, M) hides absent tokens. -> (B, L, d).
+    def attend(self, x: Tensor, kv: KeysValues, bias: Tensor | None = None) -> Tensor:
+        """Queries from x (B, L, d) over kv; bias (B, 1, 1, M) hides absent tokens. -> (B, L, d).
 
         Written out rather than F.scaled_dot_product_attention: at these sizes (M = 11) the
         fused CPU kernels and even Tensor.softmax cost several times a plain exp-normalise.
@@ -45,16 +52,16 @@ class Attention(nn.Module):
         k, v = kv
         q = self.q(x).unflatten(-1, (self.heads, -1)).transpose(1, 2)
         scores = q @ k.transpose(-1, -2) * q.shape[-1] ** -0.5
-        if mask is not None:
-            scores = scores.masked_fill(~mask[:, None, None, :], float("-inf"))
+        if bias is not None:
+            scores = scores + bias
         weights = (scores - scores.amax(-1, keepdim=True)).exp()
         weights = weights / weights.sum(-1, keepdim=True)
         if self.training and self.dropout > 0:
             weights = F.dropout(weights, self.dropout)
         return self.out((weights @ v).transpose(1, 2).flatten(-2))
 
-    def forward(self, x: Tensor, context: Tensor, mask: Tensor | None = None) -> Tensor:
-        return self.attend(x, self.keys_values(context), mask)
+    def forward(self, x: Tensor, context: Tensor, bias: Tensor | None = None) -> Tensor:
+        return self.attend(x, self.keys_values(context), bias)
 
 
 def feed_forward(d_model: int, ratio: int, dropout: float) -> nn.Sequential:
@@ -62,7 +69,7 @@ def feed_forward(d_model: int, ratio: int, dropout: float) -> nn.Sequential:
     return nn.Sequential(
         nn.Linear(d_model, ratio * d_model),
         nn.SiLU(),
-        nn.Dropout(dropout),
+        nn.Dropout(dropout) if dropout > 0 else nn.Identity(),
         nn.Linear(ratio * d_model, d_model),
     )
 
