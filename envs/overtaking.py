@@ -28,6 +28,7 @@ from highway_env.envs.common.action import action_factory
 from highway_env.envs.common.observation import observation_factory
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
 from envs.metrics import EpisodeAccumulator, driving_score, time_to_collision
@@ -195,6 +196,7 @@ class OvertakingEnv(AbstractEnv):
         ego = self.action_type.vehicle_class(
             self.road, np.array([EGO_START_X, EGO_LANE_Y + lateral]), heading, v0
         )
+        ego.color = VehicleGraphics.EGO_COLOR  # leads blue, oncoming yellow (red once crashed)
         self.road.vehicles.append(ego)
         self.vehicle = ego
 
@@ -204,9 +206,9 @@ class OvertakingEnv(AbstractEnv):
         for i in range(rng.integers(cfg.lead_count[0], cfg.lead_count[1] + 1)):
             if i:
                 x += rng.uniform(*cfg.lead_spacing)
-            self._others.append(
-                ScriptedVehicle(self.road, np.array([x, EGO_LANE_Y]), 0.0, lead_speed)
-            )
+            lead = ScriptedVehicle(self.road, np.array([x, EGO_LANE_Y]), 0.0, lead_speed)
+            lead.color = VehicleGraphics.BLUE
+            self._others.append(lead)
 
         count = int(rng.integers(cfg.oncoming_count[0], cfg.oncoming_count[1] + 1))
         # Nearest first and fastest first, so no oncoming vehicle catches up with the one ahead.

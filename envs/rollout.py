@@ -1,0 +1,138 @@
+"""Closed-loop evaluation of a planner on scenario families, over worker processes.
+
+A planner is any callable ``planner(obs, env) -> plan``: obs the (11, 8) observation, env the
+``PlanEnv`` (privileged planners read the true state through it, learned ones ignore it), plan a
+(21,) array. If it has a ``reset()`` method, it is called before every episode. The caller passes
+a picklable zero-argument ``planner_factory`` (a module-level function or a
+``functools.partial``); each worker process calls it once, so a learned planner loads its
+checkpoint once per worker. Workers run with one torch thread: two processes on two cores is the
+fast configuration here, more threads oversubscribe the CPU.
+
+Episodes are (family, seed) pairs: the first ``episodes`` seeds of ``seed_stage``'s range
+(envs.seeds) for every family, so every planner meets the same episodes. Results do not depend on
+the number of workers.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Protocol
+
+import imageio.v3 as iio
+import numpy as np
+import torch
+
+from envs.metrics import EpisodeMetrics, aggregate
+from envs.scenario import FAMILIES
+from envs.seeds import seeds as seed_list
+from envs.wrappers import PlanEnv, make_plan_env
+
+GIF_EVERY = 2  # keep every 2nd control-step frame: 5 frames per simulated second
+GIF_FRAME_MS = 100  # [ms] so a GIF plays at twice real time
+
+
+class Planner(Protocol):
+    def __call__(self, obs: np.ndarray, env: PlanEnv) -> np.ndarray: ...
+
+
+def run_episode(env: PlanEnv, planner: Planner, seed: int, family: str) -> EpisodeMetrics:
+    """One episode from ``reset(seed=seed)`` to its end."""
+    if hasattr(planner, "reset"):
+        planner.reset()
+    obs, info = env.reset(seed=seed)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(planner(obs, env))
+        done = terminated or truncated
+    return EpisodeMetrics.from_info(info, family, seed)
+
+
+def _run_tasks(
+    planner_factory: Callable[[], Planner],
+    tasks: Sequence[tuple[str, int, bool]],
+    control_steps: int,
+    video_dir: str | None,
+) -> list[EpisodeMetrics]:
+    """Worker body: run (family, seed, record_video) tasks with one planner instance."""
+    torch.set_num_threads(1)
+    planner = planner_factory()
+    envs: dict[tuple[str, bool], PlanEnv] = {}
+    out = []
+    for family, seed, record in tasks:
+        key = (family, record)
+        if key not in envs:
+            envs[key] = make_plan_env(family, control_steps, record_frames=record)
+        env = envs[key]
+        out.append(run_episode(env, planner, seed, family))
+        if record and video_dir is not None:
+            path = Path(video_dir) / f"{family}.gif"
+            iio.imwrite(path, np.stack(env.frames[::GIF_EVERY]), duration=GIF_FRAME_MS, loop=0)
+    for env in envs.values():
+        env.close()
+    return out
+
+
+def evaluate_episodes(
+    planner_factory: Callable[[], Planner],
+    families: Sequence[str] = FAMILIES,
+    episodes: int = 50,
+    seed_stage: str = "eval",
+    seed_offset: int = 0,
+    workers: int = 2,
+    control_steps: int = 5,
+    video_dir: str | Path | None = None,
+) -> list[EpisodeMetrics]:
+    """Every episode's metrics, sorted by (family order, seed).
+
+    video_dir: write ``<family>.gif`` of each family's first episode there (rendered frames).
+    """
+    episode_seeds = seed_list(seed_stage, episodes, seed_offset)
+    tasks = [
+        (family, seed, video_dir is not None and i == 0)
+        for family in families
+        for i, seed in enumerate(episode_seeds)
+    ]
+    video = None
+    if video_dir is not None:
+        Path(video_dir).mkdir(parents=True, exist_ok=True)
+        video = str(video_dir)
+    if workers <= 1:
+        results = _run_tasks(planner_factory, tasks, control_steps, video)
+    else:
+        chunks = [tasks[i::workers] for i in range(workers)]
+        with mp.get_context("spawn").Pool(workers) as pool:
+            parts = pool.starmap(
+                _run_tasks, [(planner_factory, c, control_steps, video) for c in chunks]
+            )
+        results = [m for part in parts for m in part]
+    order = {f: i for i, f in enumerate(families)}
+    return sorted(results, key=lambda m: (order[m.family], m.seed))
+
+
+def evaluate(
+    planner_factory: Callable[[], Planner],
+    families: Sequence[str] = FAMILIES,
+    episodes: int = 50,
+    seed_stage: str = "eval",
+    seed_offset: int = 0,
+    workers: int = 2,
+    control_steps: int = 5,
+    video_dir: str | Path | None = None,
+) -> dict[str, dict[str, float]]:
+    """Aggregated metrics per family: ``{family: {"success_rate": ..., ..., "episodes": n}}``.
+
+    Arguments as ``evaluate_episodes``; summary keys and units in envs.metrics.
+    """
+    eps = evaluate_episodes(
+        planner_factory,
+        families,
+        episodes,
+        seed_stage,
+        seed_offset,
+        workers,
+        control_steps,
+        video_dir,
+    )
+    return {f: aggregate([m for m in eps if m.family == f]) for f in families}

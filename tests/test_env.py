@@ -1,0 +1,136 @@
+"""OvertakingEnv / PlanEnv: API checks, scenario configs, seeds, determinism, bad plans."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from torchrl.envs.utils import check_env_specs
+
+import envs
+from envs.expert import Expert
+from envs.overtaking import OvertakingEnv
+from envs.scenario import FAMILIES, ScenarioConfig, load_scenario
+from envs.seeds import SEED_RANGES, check_disjoint, seeds
+from envs.wrappers import INFO_SPEC_KEYS, REWARD_TERMS, make_plan_env, make_torchrl_env
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_gymnasium_check_env(family):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # check_env's advice on non-normalised Box bounds
+        check_env(gym.make(envs.ENV_IDS[family]).unwrapped, skip_render_check=True)
+        plan_env = gym.make(envs.PLAN_ENV_IDS[family])
+        plan_env.reset(seed=0)
+        plan_env.step(plan_env.action_space.sample())
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_torchrl_check_env_specs(family):
+    env = make_torchrl_env(family, seed=0)
+    check_env_specs(env)
+    td = env.rollout(3, break_when_any_done=False)
+    for key in INFO_SPEC_KEYS:
+        assert ("next", key) in td.keys(include_nested=True)
+    assert td["observation"].shape == (3, 11, 8) and td["action"].shape == (3, 21)
+    assert ("next", "rewards", "progress") in td.keys(include_nested=True)
+    assert td["next", "family_id"].eq(FAMILIES.index(family)).all()
+
+
+def test_scenario_yaml_rejects_unknown_key(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: bad\nlead_speeed: [1.0, 2.0]\n")
+    with pytest.raises(Exception, match="lead_speeed"):
+        load_scenario(path)
+
+
+def test_scenario_where_keeping_could_finish_is_rejected():
+    with pytest.raises(ValueError, match="never overtakes"):
+        ScenarioConfig(lead_speed=(20.0, 22.0), ego_speed=(18.0, 22.0))
+
+
+def test_every_family_loads_and_is_validated():
+    for family in FAMILIES:
+        cfg = load_scenario(family)
+        assert cfg.name == family and isinstance(cfg.lead_speed, tuple)
+
+
+def test_seed_ranges_disjoint_and_bounded():
+    check_disjoint(SEED_RANGES)
+    with pytest.raises(ValueError, match="overlap"):
+        check_disjoint({"a": range(0, 10), "b": range(5, 20)})
+    assert seeds("eval", 3) == [SEED_RANGES["eval"].start + i for i in range(3)]
+    with pytest.raises(ValueError):
+        seeds("demo", 10, offset=len(SEED_RANGES["demo"]) - 5)
+
+
+def _expert_trajectory(seed: int, family: str = "oncoming-hard", steps: int = 25):
+    env = make_plan_env(family)
+    expert = Expert()
+    obs, _ = env.reset(seed=seed)
+    out, rewards = [obs], []
+    for _ in range(steps):
+        obs, reward, terminated, truncated, _ = env.step(expert(obs, env))
+        out.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return np.stack(out), np.array(rewards)
+
+
+def test_same_seed_is_bit_identical_and_seeds_differ():
+    obs_a, rew_a = _expert_trajectory(7)
+    obs_b, rew_b = _expert_trajectory(7)
+    assert obs_a.tobytes() == obs_b.tobytes() and rew_a.tobytes() == rew_b.tobytes()
+    obs_c, _ = _expert_trajectory(8)
+    assert obs_a[0].tobytes() != obs_c[0].tobytes()
+
+
+def test_reward_is_weighted_sum_of_named_terms():
+    env = make_plan_env("clear")
+    expert = Expert()
+    obs, info = env.reset(seed=3)
+    weights = env.unwrapped.scenario.reward
+    for _ in range(4):
+        obs, reward, _, _, info = env.step(expert(obs, env))
+        assert set(info["rewards"]) == set(REWARD_TERMS)
+        expected = sum(getattr(weights, k) * v for k, v in info["rewards"].items())
+        assert reward == pytest.approx(expected)
+    assert info["rewards"]["progress"] > 0.0
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        np.full(21, np.nan),
+        np.r_[np.zeros(20), np.inf],
+        np.full(21, 1e9),
+        np.full(21, -1e9),
+        np.zeros(7),
+        np.zeros(21),
+    ],
+)
+def test_bad_plans_are_sanitised_counted_and_the_episode_goes_on(bad):
+    env = make_plan_env("clear")
+    obs, _ = env.reset(seed=1)
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = env.step(bad)
+        assert np.isfinite(obs).all() and np.isfinite(reward)
+        if terminated or truncated:
+            break
+    sanitized = info["plans_nonfinite"] + info["plans_clipped"]
+    if bad.shape == (21,) and np.isfinite(bad).all() and not np.abs(bad).max() > 1e3:
+        assert sanitized == 0
+    else:
+        assert sanitized >= 1 and info["plan_sanitized"]
+
+
+def test_episode_seed_schedule_and_reset_info():
+    env = make_plan_env("parked", episode_seeds=[11, 12])
+    first, _ = env.reset()
+    env.reset()
+    again, info = env.reset()
+    assert first.tobytes() == again.tobytes()
+    assert info["plans_nonfinite"] == 0 and info["route_completion"] == 0.0
+    assert isinstance(env.unwrapped, OvertakingEnv)
