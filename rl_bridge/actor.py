@@ -164,6 +164,6 @@ class ValueNet(nn.Module):
         self.head = Critic(planner.cfg.net)
 
     def forward(self, obs: Tensor) -> Tensor:
-        """obs (..., N, F) -> values (...)."""
+        """obs (..., N, F) -> values (..., 1), torchrl's shape for state values."""
         flat = obs.reshape(-1, *obs.shape[-2:])
-        return self.head(self.encoder(flat)).reshape(obs.shape[:-2])
+        return self.head(self.encoder(flat)).reshape(*obs.shape[:-2], 1)

@@ -1,0 +1,72 @@
+"""Loading a planner from any rl-bridge checkpoint, and running it in the envs' evaluation.
+
+Pretraining and fine-tuning checkpoints load into the same `BridgeActor`; evaluation runs it
+deterministically (classifier argmax, eta = 0), so `scripts/evaluate.py --checkpoint` evaluates
+exactly the weights and procedure that training evaluated.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rl_bridge.actor import ActorConfig, BridgeActor
+from rl_bridge.checkpoint import Checkpoint, load_checkpoint
+from rl_bridge.config import from_dict
+from rl_bridge.errors import CheckpointError, ConfigError
+from rl_bridge.policy import BridgePlanner, PlannerConfig
+
+
+def planner_from_state(cfg: PlannerConfig, state: dict, path: Path | str) -> BridgePlanner:
+    """Strict rebuild; a layout that does not match the config names the checkpoint."""
+    try:
+        return BridgePlanner.from_state_dict(cfg, state)
+    except (RuntimeError, ValueError, KeyError) as exc:
+        reason = str(exc).splitlines()[0]
+        raise CheckpointError(
+            f"checkpoint {path} does not match its planner config (anchors, plan layout or "
+            f"network sizes): {reason}"
+        ) from None
+
+
+def actor_from_checkpoint(ckpt: Checkpoint, path: Path | str) -> BridgeActor:
+    """The actor a checkpoint describes: a pretrained planner, or a fine-tuned one."""
+    try:
+        if ckpt.kind == "pretrain":
+            planner_cfg = from_dict(PlannerConfig, ckpt.config["planner"])
+            planner = planner_from_state(planner_cfg, ckpt.model, path)
+            actor_cfg = ActorConfig(finetune_steps=planner_cfg.n_steps)
+            return BridgeActor(planner, actor_cfg)
+        if ckpt.kind == "finetune":
+            planner_cfg = from_dict(PlannerConfig, ckpt.extra["planner_config"])
+            actor_cfg = from_dict(ActorConfig, ckpt.config["actor"])
+            planner = planner_from_state(planner_cfg, ckpt.model["planner"], path)
+            reference = None
+            if "reference" in ckpt.model:
+                reference = planner_from_state(planner_cfg, ckpt.model["reference"], path)
+            return BridgeActor(planner, actor_cfg, reference)
+    except (KeyError, ConfigError) as exc:
+        raise CheckpointError(f"checkpoint {path} lacks or mangles its config: {exc}") from None
+    raise CheckpointError(f"checkpoint {path} is of kind '{ckpt.kind}', not a planner")
+
+
+def load_actor(path: str | Path) -> BridgeActor:
+    return actor_from_checkpoint(load_checkpoint(path), path)
+
+
+class CheckpointPlanner:
+    """The envs' planner protocol, ``planner(obs, env) -> plan``, for a checkpoint's actor.
+
+    Module-level and built from a path, so ``functools.partial(CheckpointPlanner, path)`` is the
+    picklable factory that each evaluation worker calls once.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.actor = load_actor(path).eval()
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray, env: object = None) -> np.ndarray:
+        out = self.actor.act(torch.as_tensor(obs, dtype=torch.float32)[None], stochastic=False)
+        return out["action"][0].numpy()

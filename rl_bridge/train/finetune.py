@@ -1,0 +1,385 @@
+"""PPO post-training of a pretrained bridge planner on the overtaking families.
+
+Wiring, in a fixed order: envs (a family mixture per worker, seeds from the RL-training range) ->
+actor (the pretrained planner, a frozen copy for the steps not fine-tuned) -> critic (separate,
+its encoder initialised from the planner's) -> loss (per-decision clipped PPO + IL regulariser)
+-> collector (torchrl MultiSyncCollector, synchronous) -> GAE at the planning step -> PPO epochs
+over minibatches drawn without replacement. The first iterations train only the critic.
+Evaluation is deterministic, on evaluation seeds, and loads the checkpoint just written, so what
+training reports is what ``scripts/evaluate.py --checkpoint`` measures.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torchrl.collectors import MultiSyncCollector
+from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+from torchrl.envs import EnvBase, RewardSum, TransformedEnv
+from torchrl.objectives.value import GAE
+from torchrl.record.loggers import TensorboardLogger
+from tqdm import tqdm
+
+from envs import FAMILIES
+from envs.mixture import make_mixed_torchrl_env
+from envs.rollout import evaluate as evaluate_families
+from envs.seeds import SEED_RANGES
+from rl_bridge import keys
+from rl_bridge.actor import ActorConfig, BridgeActor, ValueNet
+from rl_bridge.checkpoint import (
+    Checkpoint,
+    capture_rng,
+    load_checkpoint,
+    restore_rng,
+    save_checkpoint,
+)
+from rl_bridge.config import from_dict, param, save_config, to_dict
+from rl_bridge.data import DemoDataset
+from rl_bridge.errors import CheckpointError, ConfigError
+from rl_bridge.evaluate import CheckpointPlanner, planner_from_state
+from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
+from rl_bridge.policy import PlannerConfig
+from rl_bridge.ppo_math import explained_variance
+from rl_bridge.train.common import NonFiniteGuard, seed_everything
+
+CHECKPOINT_KIND = "finetune"
+
+
+@dataclass
+class TrainEnvConfig:
+    families: list[str] = param(
+        ["oncoming", "clear", "parked"], "training families (oncoming-hard is held out)"
+    )
+    weights: list[float] = param([0.5, 0.25, 0.25], "share of episodes of each family")
+    control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
+
+
+@dataclass
+class CollectorConfig:
+    workers: int = param(2, "collector worker processes (synchronous)", ge=1)
+    frames_per_batch: int = param(640, "planning steps per PPO iteration, all workers", ge=2)
+    total_frames: int = param(96_000, "planning steps of the whole run", ge=2)
+
+
+@dataclass
+class OptimConfig:
+    lr_actor: float = param(3e-5, "AdamW learning rate of the planner", gt=0)
+    lr_critic: float = param(1e-3, "AdamW learning rate of the critic", gt=0)
+    epochs: int = param(4, "PPO epochs per collected batch", ge=1)
+    minibatch: int = param(128, "planning steps per PPO minibatch", ge=1)
+    gamma: float = param(0.99, "discount per planning step (0.5 s)", gt=0, le=1)
+    lmbda: float = param(0.95, "GAE lambda", ge=0, le=1)
+    reward_scale: float = param(0.1, "multiplies rewards before GAE", gt=0)
+    critic_warmup: int = param(3, "first iterations that train only the critic", ge=0)
+    grad_clip: float = param(1.0, "max gradient norm of each network", gt=0)
+    demo_batch: int = param(64, "demonstration frames per minibatch for the IL term", ge=1)
+    nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
+
+
+@dataclass
+class EvalConfig:
+    every: int = param(10, "PPO iterations between evaluations (and at the end)", ge=1)
+    episodes: int = param(30, "evaluation episodes per family", ge=1)
+    families: list[str] = param(list(FAMILIES), "families evaluated during training")
+    workers: int = param(2, "evaluation worker processes", ge=1)
+
+
+@dataclass
+class FinetuneConfig:
+    init: str = param("runs/pretrain/checkpoints/best.pt", "pretrained checkpoint to start from")
+    data: str | None = param(None, "demonstrations for the IL term (default: init's dataset)")
+    out: str = param("runs/finetune", "run directory")
+    seed: int = param(0, "seed of the run; worker w uses seed + w")
+    threads: int = param(1, "torch threads of the learner process", ge=1)
+    actor: ActorConfig = field(default_factory=ActorConfig)
+    loss: PPOLossConfig = field(default_factory=PPOLossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    env: TrainEnvConfig = field(default_factory=TrainEnvConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+
+def check_config(cfg: FinetuneConfig) -> None:
+    for key, names in (("env.families", cfg.env.families), ("eval.families", cfg.eval.families)):
+        unknown = [f for f in names if f not in FAMILIES]
+        if unknown:
+            raise ConfigError(
+                f"config key '{key}': unknown families {unknown}; allowed: {', '.join(FAMILIES)}"
+            )
+    if "oncoming-hard" in cfg.env.families:
+        raise ConfigError("config key 'env.families': 'oncoming-hard' is held out of training")
+    if len(cfg.env.weights) != len(cfg.env.families):
+        raise ConfigError(
+            f"config key 'env.weights': {len(cfg.env.weights)} weights for "
+            f"{len(cfg.env.families)} families"
+        )
+
+
+def make_env(cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int) -> EnvBase:
+    """Worker `worker`'s env: its own slice of the RL-training seeds, episode returns summed."""
+    train = SEED_RANGES["rl_train"]
+    per_worker = len(train) // n_workers
+    start = (seed * 7_919 + worker * per_worker) % len(train)
+    episode_seeds = [train[(start + i) % len(train)] for i in range(per_worker)]
+    env = make_mixed_torchrl_env(
+        cfg.families, cfg.weights, episode_seeds[0], cfg.control_steps, episode_seeds[1:]
+    )
+    return TransformedEnv(env, RewardSum())
+
+
+def _init_planner(path: str) -> tuple[PlannerConfig, dict, str | None]:
+    ckpt = load_checkpoint(path, kind="pretrain")
+    try:
+        planner_cfg = ckpt.config["planner"]
+    except KeyError:
+        raise CheckpointError(f"checkpoint {path} has no planner config") from None
+    return planner_cfg, ckpt.model, ckpt.config.get("data")
+
+
+class _DemoSampler:
+    """Random demonstration batches for the IL regulariser (the training split's frames)."""
+
+    def __init__(self, directory: str, batch: int, obs_shape: tuple[int, int]) -> None:
+        dataset = DemoDataset.load(directory)
+        dataset.check_layout(obs_shape, 21)
+        self.frames = dataset.frames
+        self.batch = batch
+
+    def __call__(self) -> TensorDictBase:
+        idx = torch.randint(self.frames.batch_size[0], (self.batch,))
+        return self.frames[idx].select(keys.OBSERVATION, "expert_plan")
+
+
+def _log_batch(logger: TensorboardLogger, batch: TensorDictBase, step: int) -> None:
+    """Episode return and success per family from the episodes that ended in this batch."""
+    done = batch.get(("next", keys.DONE)).reshape(-1)
+    if not done.any():
+        return
+    ret = batch.get(("next", "episode_reward")).reshape(-1)[done]
+    success = batch.get(("next", "success")).reshape(-1)[done].float()
+    family = batch.get(("next", "family_id")).reshape(-1)[done]
+    logger.log_scalar("train/episode_return", ret.mean().item(), step)
+    logger.log_scalar("train/success", success.mean().item(), step)
+    logger.log_scalar("train/episodes", int(done.sum()), step)
+    for i, name in enumerate(FAMILIES):
+        mask = family == i
+        if mask.any():
+            logger.log_scalar(f"train/success_{name}", success[mask].mean().item(), step)
+    for term in batch.get(("next", "rewards")).keys():  # noqa: SIM118 (iterating a TensorDict walks its batch)
+        value = batch.get(("next", "rewards", term)).float().sum() / done.sum()
+        logger.log_scalar(f"reward_terms/{term}", value.item(), step)
+
+
+def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
+    """Run (or resume) PPO fine-tuning; returns the path of the best checkpoint."""
+    check_config(cfg)
+    torch.set_num_threads(cfg.threads)
+    run = Path(cfg.out)
+    last_path, best_path = run / "checkpoints" / "last.pt", run / "checkpoints" / "best.pt"
+    if not resume and last_path.exists():
+        raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
+    seed_everything(cfg.seed)
+
+    planner_cfg_dict, init_state, init_data = _init_planner(cfg.init)
+    planner_cfg = from_dict(PlannerConfig, planner_cfg_dict)
+    planner = planner_from_state(planner_cfg, init_state, cfg.init)
+    reference = None
+    if cfg.actor.finetune_steps < planner_cfg.n_steps:
+        reference = copy.deepcopy(planner)
+    actor = BridgeActor(planner, cfg.actor, reference)
+    critic = TensorDictModule(ValueNet(planner), in_keys=[keys.OBSERVATION], out_keys=[keys.VALUE])
+    data = cfg.data or init_data
+    demos = None
+    if cfg.loss.il_coef > 0:
+        if data is None:
+            raise ConfigError("config key 'data': the IL term needs demonstrations; set data=DIR")
+        obs_shape = (planner_cfg.net.n_tokens, planner_cfg.net.n_features)
+        demos = _DemoSampler(data, cfg.optim.demo_batch, obs_shape)
+    loss_module = BridgePPOLoss(actor, critic, cfg.loss, demos)
+    actor_opt = torch.optim.AdamW(planner.parameters(), lr=cfg.optim.lr_actor, weight_decay=0.0)
+    critic_opt = torch.optim.AdamW(critic.parameters(), lr=cfg.optim.lr_critic, weight_decay=0.0)
+    gae = GAE(gamma=cfg.optim.gamma, lmbda=cfg.optim.lmbda, value_network=critic)
+    counters = {"iteration": 0, "frames": 0}
+    best = -1.0
+    if resume:
+        if not last_path.exists():
+            raise CheckpointError(f"--resume: {last_path} does not exist")
+        ckpt = load_checkpoint(last_path, kind=CHECKPOINT_KIND)
+        planner.load_state_dict(ckpt.model["planner"])
+        critic.module.load_state_dict(ckpt.model["critic"])
+        actor_opt.load_state_dict(ckpt.optimizer["actor"])
+        critic_opt.load_state_dict(ckpt.optimizer["critic"])
+        counters.update(ckpt.counters)
+        best = ckpt.extra["best_success"]
+        restore_rng(ckpt.rng)
+    save_config(cfg, run)
+    logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
+
+    def checkpoint(path: Path, evaluation: dict | None = None) -> None:
+        model = {"planner": planner.state_dict(), "critic": critic.module.state_dict()}
+        if reference is not None:
+            model["reference"] = reference.state_dict()
+        save_checkpoint(
+            path,
+            Checkpoint(
+                kind=CHECKPOINT_KIND,
+                model=model,
+                optimizer={"actor": actor_opt.state_dict(), "critic": critic_opt.state_dict()},
+                counters=dict(counters),
+                rng=capture_rng(),
+                config=to_dict(cfg),
+                extra={
+                    "planner_config": to_dict(planner_cfg),
+                    "best_success": best,
+                    "eval": evaluation or {},
+                },
+            ),
+        )
+
+    def evaluate_now() -> dict[str, dict[str, float]]:
+        checkpoint(last_path)
+        return evaluate_families(
+            functools.partial(CheckpointPlanner, str(last_path)),
+            cfg.eval.families,
+            cfg.eval.episodes,
+            workers=cfg.eval.workers,
+            control_steps=cfg.env.control_steps,
+        )
+
+    n = cfg.collector.workers
+    collector = MultiSyncCollector(
+        [functools.partial(make_env, cfg.env, w, cfg.seed, n) for w in range(n)],
+        actor,
+        frames_per_batch=cfg.collector.frames_per_batch,
+        total_frames=max(cfg.collector.total_frames - counters["frames"], 1),
+        num_threads=1,
+    )
+    buffer = ReplayBuffer(
+        storage=LazyTensorStorage(cfg.collector.frames_per_batch),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=cfg.optim.minibatch,
+    )
+    guard = NonFiniteGuard(cfg.optim.nonfinite_patience)
+    n_iters = -(-cfg.collector.total_frames // cfg.collector.frames_per_batch)
+    bar = tqdm(total=n_iters, initial=counters["iteration"], desc="finetune", unit="iter")
+    tick = time.monotonic()
+    try:
+        for batch in collector:
+            counters["iteration"] += 1
+            counters["frames"] += batch.numel()
+            it, step = counters["iteration"], counters["frames"]
+            collect_s = time.monotonic() - tick
+            _log_batch(logger, batch, step)
+            batch.set(
+                ("next", keys.REWARD), batch.get(("next", keys.REWARD)) * cfg.optim.reward_scale
+            )
+            with torch.no_grad():
+                gae(batch)
+            flat = batch.reshape(-1)
+            warmup = it <= cfg.optim.critic_warmup
+            stats = _ppo_epochs(
+                flat, buffer, loss_module, actor_opt, critic_opt, guard, cfg, warmup
+            )
+            collector.update_policy_weights_()
+            with torch.no_grad():
+                values = critic(flat.select(keys.OBSERVATION).copy()).get(keys.VALUE)
+            stats["explained_variance"] = explained_variance(
+                values.reshape(-1), flat.get(keys.VALUE_TARGET).reshape(-1)
+            )
+            _log_stats(logger, stats, cfg, step)
+            logger.log_scalar("train/env_steps_per_s", batch.numel() / collect_s, step)
+            logger.log_scalar(
+                "train/control_steps_per_s", batch.numel() * cfg.env.control_steps / collect_s, step
+            )
+            if it % cfg.eval.every == 0 or counters["frames"] >= cfg.collector.total_frames:
+                results = evaluate_now()
+                mean_success = sum(r["success_rate"] for r in results.values()) / len(results)
+                for fam, r in results.items():
+                    for metric in ("success_rate", "driving_score", "collision_rate"):
+                        logger.log_scalar(f"eval/{metric}_{fam}", r[metric], step)
+                logger.log_scalar("eval/mean_success", mean_success, step)
+                if mean_success > best:
+                    best = mean_success
+                    checkpoint(best_path, results)
+                bar.write(
+                    f"iter {it} frames {step}: eval success "
+                    + ", ".join(f"{f} {r['success_rate']:.2f}" for f, r in results.items())
+                )
+            checkpoint(last_path)
+            bar.update(1)
+            bar.set_postfix(
+                kl=f"{stats['approx_kl_mean']:.2e}", ev=f"{stats['explained_variance']:.2f}"
+            )
+            tick = time.monotonic()
+    finally:
+        collector.shutdown()
+        bar.close()
+        logger.experiment.flush()
+    if not best_path.exists():
+        checkpoint(best_path)
+    return best_path
+
+
+def _ppo_epochs(
+    flat: TensorDictBase,
+    buffer: ReplayBuffer,
+    loss_module: BridgePPOLoss,
+    actor_opt: torch.optim.Optimizer,
+    critic_opt: torch.optim.Optimizer,
+    guard: NonFiniteGuard,
+    cfg: FinetuneConfig,
+    warmup: bool,
+) -> dict[str, torch.Tensor | float]:
+    """PPO epochs over one batch; returns the mean of every loss and diagnostic."""
+    sums: dict[str, torch.Tensor] = {}
+    count = 0
+    n_mb = max(flat.numel() // cfg.optim.minibatch, 1)
+    for _ in range(cfg.optim.epochs):
+        buffer.empty()
+        buffer.extend(flat)
+        for _ in range(n_mb):
+            mb = buffer.sample()
+            out = loss_module(mb)
+            critic_loss = out["loss_critic"]
+            actor_loss = out["loss_objective"] + out["loss_entropy"]
+            if "loss_il" in out:
+                actor_loss = actor_loss + out["loss_il"]
+            actor_opt.zero_grad(set_to_none=True)
+            critic_opt.zero_grad(set_to_none=True)
+            (critic_loss if warmup else critic_loss + actor_loss).backward()
+            params = list(loss_module.critic.parameters())
+            if not warmup:
+                params += list(loss_module.actor.planner.parameters())
+            if guard.check(critic_loss + actor_loss.detach(), params, cfg.optim.grad_clip):
+                critic_opt.step()
+                if not warmup:
+                    actor_opt.step()
+            for k, v in out.items():
+                sums[k] = sums.get(k, 0) + v.detach()
+            sums["grad_norm"] = sums.get("grad_norm", 0) + torch.tensor(guard.last_grad_norm)
+            count += 1
+    stats: dict[str, torch.Tensor | float] = {k: v / count for k, v in sums.items()}
+    stats["approx_kl_mean"] = float(stats["approx_kl"].mean())
+    stats["skipped_updates"] = guard.skipped
+    stats["warmup"] = float(warmup)
+    return stats
+
+
+def _log_stats(logger: TensorboardLogger, stats: dict, cfg: FinetuneConfig, step: int) -> None:
+    for k, v in stats.items():
+        if isinstance(v, torch.Tensor) and v.ndim == 1:
+            for j, x in enumerate(v.tolist()):
+                name = "anchor" if j == 0 else f"step_{j:02d}"
+                logger.log_scalar(f"ppo/{k}/{name}", x, step)
+        else:
+            group = "losses" if k.startswith("loss") else "train"
+            logger.log_scalar(f"{group}/{k}", float(v), step)
+    logger.log_scalar("train/min_std_sample", cfg.actor.min_std_sample, step)
+    logger.log_scalar("train/min_std_logprob", cfg.actor.min_std_logprob, step)
