@@ -1,0 +1,9 @@
+# Expert demonstrations for the default pretraining run (in-distribution families only).
+out: runs/demos
+families: [clear, parked]
+episodes: 200
+seed_start: 0
+workers: 2
+filter:
+  enabled: true
+  keep_fraction: 0.14

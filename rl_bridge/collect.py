@@ -1,0 +1,162 @@
+"""Expert demonstrations: episodes of the privileged expert, filtered and written as a dataset.
+
+Each frame holds the observation the policy will see, the expert's plan (the imitation target),
+its temporal waypoints (10 points every 0.25 s, for the ablation) and episode / step / seed /
+family ids. Episodes come from the demo seed range only and run on worker processes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tqdm import tqdm
+
+from envs import FAMILIES
+from envs.expert import Expert
+from envs.seeds import SEED_RANGES
+from envs.wrappers import make_plan_env
+from rl_bridge.config import param, to_dict
+from rl_bridge.data import FRAME_KEYS, FilterStats, filter_frames, write_dataset
+from rl_bridge.errors import ConfigError
+
+
+@dataclass
+class FilterConfig:
+    enabled: bool = param(True, "the paper's frame filter (App. D.1); off keeps every frame")
+    speed_tol: float = param(0.1, "[m/s] keep a frame whose target speed changed by more", ge=0)
+    angle_tol_deg: float = param(
+        0.5, "[deg] keep a frame whose bearing to any path point changed by more", ge=0
+    )
+    keep_fraction: float = param(0.14, "share of the unchanged frames kept at random", ge=0, le=1)
+
+
+@dataclass
+class CollectConfig:
+    out: str = param("runs/demos", "dataset directory to create")
+    families: list[str] = param(["clear", "parked"], "families to demonstrate (in-distribution)")
+    episodes: int = param(200, "episodes per family", ge=1)
+    seed_start: int = param(0, "first episode seed; seeds must lie in the demo range", ge=0)
+    workers: int = param(2, "worker processes", ge=1)
+    control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
+    seed: int = param(0, "seed of the filter's random 14%")
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+
+def episode_seeds(cfg: CollectConfig) -> list[int]:
+    """The demo seeds of this config; refuses any that fall outside the demo range."""
+    demo = SEED_RANGES["demo"]
+    stop = cfg.seed_start + cfg.episodes * len(cfg.families)
+    if cfg.seed_start < demo.start or stop > demo.stop:
+        clash = [
+            name
+            for name, r in SEED_RANGES.items()
+            if name != "demo" and cfg.seed_start < r.stop and r.start < stop
+        ]
+        also = f" (it overlaps the {', '.join(clash)} seeds)" if clash else ""
+        raise ConfigError(
+            f"config key 'seed_start': seeds {cfg.seed_start}..{stop - 1} leave the demo range "
+            f"{demo.start}..{demo.stop - 1}{also}"
+        )
+    return list(range(cfg.seed_start, stop))
+
+
+_ENVS: dict[tuple[str, int], object] = {}  # one env per family in each worker process
+
+
+def _record_episode(task: tuple[str, int, int]) -> dict[str, np.ndarray | bool]:
+    """Worker: one expert episode -> its frames and whether it succeeded."""
+    family, seed, control_steps = task
+    torch.set_num_threads(1)
+    env = _ENVS.get((family, control_steps))
+    if env is None:
+        env = _ENVS[(family, control_steps)] = make_plan_env(family, control_steps)
+    expert = Expert()
+    obs, info = env.reset(seed=seed)
+    observations, plans, temporals = [], [], []
+    done = False
+    while not done:
+        plan, temporal = expert.plan_with_temporal(env)
+        observations.append(obs)
+        plans.append(plan)
+        temporals.append(temporal)
+        obs, _, terminated, truncated, info = env.step(plan)
+        done = terminated or truncated
+    return {
+        "observation": np.stack(observations).astype(np.float32),
+        "expert_plan": np.stack(plans).astype(np.float32),
+        "temporal": np.stack(temporals).astype(np.float32),
+        "success": bool(info["success"]),
+    }
+
+
+def collect_demos(cfg: CollectConfig) -> Path:
+    """Run the expert, filter, write the dataset; returns its directory."""
+    unknown = [f for f in cfg.families if f not in FAMILIES]
+    if unknown:
+        raise ConfigError(
+            f"config key 'families': unknown {unknown}; allowed: {', '.join(FAMILIES)}"
+        )
+    out = Path(cfg.out)
+    if (out / "meta.json").exists():
+        raise ConfigError(f"{out} already holds a dataset; choose another out=DIR")
+    seeds = episode_seeds(cfg)
+    tasks = [
+        (family, seeds[i * cfg.episodes + j], cfg.control_steps)
+        for i, family in enumerate(cfg.families)
+        for j in range(cfg.episodes)
+    ]
+    rng = np.random.default_rng(cfg.seed)
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in FRAME_KEYS}
+    totals = FilterStats(0, 0, 0)
+    successes = dict.fromkeys(cfg.families, 0)
+    with mp.get_context("spawn").Pool(cfg.workers) as pool:
+        episodes = pool.imap(_record_episode, tasks, chunksize=4)
+        for episode_id, (task, ep) in enumerate(
+            tqdm(zip(tasks, episodes, strict=True), total=len(tasks), desc="demos", unit="ep")
+        ):
+            family, seed, _ = task
+            successes[family] += ep["success"]
+            n = len(ep["expert_plan"])
+            if cfg.filter.enabled:
+                keep, stats = filter_frames(
+                    ep["expert_plan"],
+                    rng,
+                    cfg.filter.speed_tol,
+                    cfg.filter.angle_tol_deg,
+                    cfg.filter.keep_fraction,
+                )
+            else:
+                keep, stats = np.ones(n, dtype=bool), FilterStats(n, n, 0)
+            totals = FilterStats(
+                totals.frames + stats.frames,
+                totals.kept_changed + stats.kept_changed,
+                totals.kept_random + stats.kept_random,
+            )
+            for key in ("observation", "expert_plan", "temporal"):
+                parts[key].append(torch.from_numpy(ep[key][keep]))
+            kept = int(keep.sum())
+            parts["episode"].append(torch.full((kept,), episode_id))
+            parts["step"].append(torch.from_numpy(np.flatnonzero(keep)).long())
+            parts["seed"].append(torch.full((kept,), seed))
+            parts["family"].append(torch.full((kept,), FAMILIES.index(family)))
+    frames = TensorDict({k: torch.cat(v) for k, v in parts.items()}, batch_size=[totals.kept])
+    meta = {
+        "config": to_dict(cfg),
+        "families": list(cfg.families),
+        "family_names": list(FAMILIES),
+        "seeds": [seeds[0], seeds[-1]],
+        "filter": {**asdict(totals), "kept": totals.kept},
+        "expert_success": {f: successes[f] / cfg.episodes for f in cfg.families},
+    }
+    write_dataset(out, frames, meta)
+    print(
+        f"demos: {len(tasks)} episodes, {totals.frames} frames, kept {totals.kept} "
+        f"({totals.kept_changed} changed + {totals.kept_random} random); expert success "
+        + ", ".join(f"{f} {100 * s / cfg.episodes:.1f}%" for f, s in successes.items())
+    )
+    return out

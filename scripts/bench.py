@@ -1,0 +1,44 @@
+"""Benchmarks, written as JSON sections into one file (merged with the sections already there).
+
+python scripts/bench.py env --out bench.json        # env step: project vs stock observation
+python scripts/bench.py planner --out bench.json    # plan latency and throughput
+python scripts/bench.py --out bench.json            # every section
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+from envs.benchmark import bench_env
+from rl_bridge.benchmark import bench_planner
+
+SECTIONS: dict[str, Callable[[], dict[str, float]]] = {
+    "env": bench_env,
+    "planner": bench_planner,
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "sections", nargs="*", help=f"sections to run, of {', '.join(SECTIONS)} (default: all)"
+    )
+    parser.add_argument("--out", default="bench.json", help="JSON file to write or update")
+    args = parser.parse_args()
+    unknown = sorted(set(args.sections) - set(SECTIONS))
+    if unknown:
+        parser.error(f"unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}")
+    out = Path(args.out)
+    results = json.loads(out.read_text()) if out.is_file() else {}
+    for name in args.sections or list(SECTIONS):
+        print(f"bench {name} ...", flush=True)
+        results[name] = SECTIONS[name]()
+        print(json.dumps({name: results[name]}, indent=2), flush=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,66 @@
+"""Evaluate a planner in closed loop on scenario families (evaluation seeds, deterministic).
+
+    python scripts/evaluate.py --policy expert --scenarios clear,oncoming --episodes 200 \\
+        --out runs/eval/expert.json
+    python scripts/evaluate.py --checkpoint runs/pretrain/checkpoints/best.pt --video runs/gifs
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import time
+from pathlib import Path
+
+from envs import FAMILIES
+from envs.baselines import PLANNERS
+from envs.metrics import markdown_table
+from envs.rollout import evaluate
+from rl_bridge.config import run_cli
+from rl_bridge.errors import ConfigError
+from rl_bridge.evaluate import CheckpointPlanner, load_actor
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    who = parser.add_mutually_exclusive_group(required=True)
+    who.add_argument("--policy", choices=sorted(PLANNERS), help="a rule-based planner")
+    who.add_argument("--checkpoint", help="a pretraining or fine-tuning checkpoint")
+    parser.add_argument(
+        "--scenarios", default=",".join(FAMILIES), help=f"comma list of {', '.join(FAMILIES)}"
+    )
+    parser.add_argument("--episodes", type=int, default=200, help="episodes per family")
+    parser.add_argument("--seed-offset", type=int, default=0, help="offset into the eval seeds")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes")
+    parser.add_argument("--out", help="write the results JSON here")
+    parser.add_argument("--video", help="write one GIF per family into this directory")
+    args = parser.parse_args()
+    families = [f for f in args.scenarios.split(",") if f]
+    unknown = [f for f in families if f not in FAMILIES]
+    if unknown:
+        raise ConfigError(f"--scenarios: unknown {unknown}; allowed: {', '.join(FAMILIES)}")
+    if args.episodes < 1 or args.workers < 1:
+        raise ConfigError("--episodes and --workers must be >= 1")
+    if args.checkpoint:
+        load_actor(args.checkpoint)  # fail here, clearly, rather than inside a worker
+        factory = functools.partial(CheckpointPlanner, args.checkpoint)
+        name = args.checkpoint
+    else:
+        factory, name = PLANNERS[args.policy], args.policy
+    start = time.monotonic()
+    results = evaluate(factory, families, args.episodes, workers=args.workers, video_dir=args.video)
+    wall = time.monotonic() - start
+    print(f"planner: {name} ({args.episodes} episodes per family, {wall:.0f} s)")
+    print(markdown_table(results))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        payload = {"planner": name, "wall_s": wall, "results": results}
+        out.write_text(json.dumps(payload, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    run_cli(main)
