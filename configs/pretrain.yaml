@@ -4,7 +4,7 @@ data: runs/demos
 out: runs/pretrain
 seed: 0
 val_fraction: 0.1
-threads: 2
+threads: 1
 planner:
   n_anchors: 60
   n_steps: 20

@@ -35,8 +35,8 @@ from rl_bridge.policy import BridgePlanner
 
 @dataclass
 class ActorConfig:
-    finetune_steps: int = param(
-        20, "K_ft: the last bridge transitions that are fine-tuned (a PPO term each)", ge=1
+    finetune_steps: int | None = param(
+        None, "K_ft: the last bridge transitions fine-tuned, a PPO term each (null: all)", ge=1
     )
     eta: float = param(1.0, "bridge stochasticity while exploring (1: exact posterior)", gt=0)
     min_std_sample: float = param(0.1, "std floor of sampled transitions (normalised)", ge=0)
@@ -53,14 +53,15 @@ class BridgeActor(TensorDictModuleBase):
         self.in_keys = [keys.OBSERVATION]
         self.out_keys = [keys.ACTION, keys.ANCHOR, keys.CHAIN, keys.LOG_PROB]
         n_steps = planner.cfg.n_steps
-        if cfg.finetune_steps > n_steps:
+        self.finetune_steps = cfg.finetune_steps or n_steps
+        if self.finetune_steps > n_steps:
             raise ConfigError(
                 f"config key 'actor.finetune_steps': {cfg.finetune_steps} exceeds the planner's "
                 f"{n_steps} bridge steps"
             )
         self.cfg = cfg
         self.planner = planner
-        self.first_tuned = n_steps - cfg.finetune_steps
+        self.first_tuned = n_steps - self.finetune_steps
         if self.first_tuned and reference is None:
             reference = copy.deepcopy(planner)
         self.reference = reference.requires_grad_(False).eval() if self.first_tuned else None

@@ -37,8 +37,7 @@ def actor_from_checkpoint(ckpt: Checkpoint, path: Path | str) -> BridgeActor:
         if ckpt.kind == "pretrain":
             planner_cfg = from_dict(PlannerConfig, ckpt.config["planner"])
             planner = planner_from_state(planner_cfg, ckpt.model, path)
-            actor_cfg = ActorConfig(finetune_steps=planner_cfg.n_steps)
-            return BridgeActor(planner, actor_cfg)
+            return BridgeActor(planner, ActorConfig())
         if ckpt.kind == "finetune":
             planner_cfg = from_dict(PlannerConfig, ckpt.extra["planner_config"])
             actor_cfg = from_dict(ActorConfig, ckpt.config["actor"])

@@ -54,7 +54,7 @@ class BridgePPOLoss(LossModule):
         self.critic = critic
         self.cfg = cfg
         self.demos = demos
-        steps = clip_schedule(actor.cfg.finetune_steps, cfg.clip_first, cfg.clip_last)
+        steps = clip_schedule(actor.finetune_steps, cfg.clip_first, cfg.clip_last)
         self.register_buffer("clip", torch.cat([torch.tensor([cfg.clip_anchor]), steps]))
 
     def forward(self, td: TensorDictBase) -> TensorDict:

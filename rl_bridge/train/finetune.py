@@ -11,7 +11,6 @@ training reports is what ``scripts/evaluate.py --checkpoint`` measures.
 
 from __future__ import annotations
 
-import copy
 import functools
 import time
 from dataclasses import dataclass, field
@@ -190,10 +189,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     planner_cfg_dict, init_state, init_data = _init_planner(cfg.init)
     planner_cfg = from_dict(PlannerConfig, planner_cfg_dict)
     planner = planner_from_state(planner_cfg, init_state, cfg.init)
-    reference = None
-    if cfg.actor.finetune_steps < planner_cfg.n_steps:
-        reference = copy.deepcopy(planner)
-    actor = BridgeActor(planner, cfg.actor, reference)
+    actor = BridgeActor(planner, cfg.actor)  # holds a frozen copy if not all steps are tuned
     critic = TensorDictModule(ValueNet(planner), in_keys=[keys.OBSERVATION], out_keys=[keys.VALUE])
     data = cfg.data or init_data
     demos = None
@@ -224,8 +220,8 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
 
     def checkpoint(path: Path, evaluation: dict | None = None) -> None:
         model = {"planner": planner.state_dict(), "critic": critic.module.state_dict()}
-        if reference is not None:
-            model["reference"] = reference.state_dict()
+        if actor.reference is not None:
+            model["reference"] = actor.reference.state_dict()
         save_checkpoint(
             path,
             Checkpoint(

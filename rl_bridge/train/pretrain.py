@@ -54,7 +54,7 @@ class PretrainConfig:
     out: str = param("runs/pretrain", "run directory")
     seed: int = param(0, "seed of the split, anchors, initialisation and batches")
     val_fraction: float = param(0.1, "share of episodes held out for validation", gt=0, lt=1)
-    threads: int = param(2, "torch CPU threads", ge=1)
+    threads: int = param(1, "torch CPU threads (1: more oversubscribes a loaded 2-core CPU)", ge=1)
     log_every: int = param(20, "updates between TensorBoard training scalars", ge=1)
     val_batch: int = param(1024, "validation frames per forward pass", ge=1)
     planner: PlannerConfig = field(default_factory=PlannerConfig)

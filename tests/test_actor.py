@@ -1,0 +1,141 @@
+"""The stochastic actor and its PPO loss: exact log-probs, gradients, learning, determinism."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from rl_bridge import keys
+from rl_bridge.actor import ActorConfig, BridgeActor, ValueNet
+from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
+from rl_bridge.nets import NetConfig
+from rl_bridge.policy import BridgePlanner, PlannerConfig
+from rl_bridge.trajectory import Normalizer
+
+NET = NetConfig(d_model=16, heads=2, time_features=8, critic_hidden=8)
+
+
+def _planner(n_steps: int = 5, k: int = 6, seed: int = 0) -> BridgePlanner:
+    torch.manual_seed(seed)
+    cfg = PlannerConfig(net=NET, n_anchors=k, n_steps=n_steps)
+    return BridgePlanner(cfg, torch.randn(k, 21), Normalizer.identity())
+
+
+def _obs(b: int) -> torch.Tensor:
+    obs = torch.randn(b, 11, 8)
+    obs[..., 0] = 1.0
+    return obs
+
+
+def _explore(actor: BridgeActor, obs: torch.Tensor) -> TensorDict:
+    td = TensorDict({keys.OBSERVATION: obs}, batch_size=obs.shape[:1])
+    with set_exploration_type(ExplorationType.RANDOM):
+        return actor(td)
+
+
+@pytest.mark.parametrize("finetune_steps", [5, 2])
+def test_recomputed_log_probs_equal_collected(finetune_steps):
+    actor = BridgeActor(_planner(), ActorConfig(finetune_steps=finetune_steps))
+    td = _explore(actor, _obs(16))
+    assert td[keys.CHAIN].shape == (16, finetune_steps + 1, 21)
+    assert td[keys.LOG_PROB].shape == (16, finetune_steps + 1)
+    log_prob, _ = actor.evaluate(td[keys.OBSERVATION], td[keys.ANCHOR], td[keys.CHAIN])
+    ratio = (log_prob - td[keys.LOG_PROB]).exp()
+    torch.testing.assert_close(ratio, torch.ones_like(ratio), rtol=0, atol=1e-5)
+
+
+def test_collected_log_probs_are_the_gaussian_densities():
+    planner = _planner()
+    actor = BridgeActor(planner, ActorConfig(min_std_sample=0.0, min_std_logprob=1e-3))
+    td = _explore(actor, _obs(4))
+    logits = planner.anchor_logits(planner.encode(td[keys.OBSERVATION]))
+    expected = torch.distributions.Categorical(logits=logits).log_prob(td[keys.ANCHOR])
+    torch.testing.assert_close(td[keys.LOG_PROB][:, 0], expected)
+    assert torch.equal(td[keys.CHAIN][:, 0], planner.anchors[td[keys.ANCHOR]])
+
+
+def test_deterministic_actor_is_the_pretrained_planner():
+    planner = _planner(n_steps=6)
+    obs = _obs(8)
+    for actor in (
+        BridgeActor(planner, ActorConfig(finetune_steps=6)),
+        BridgeActor(planner, ActorConfig(finetune_steps=3)),  # frozen copy == planner here
+    ):
+        td = actor(TensorDict({keys.OBSERVATION: obs}, [8]))  # no exploration context
+        assert torch.equal(td[keys.ACTION], planner.plan(obs))
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            assert torch.equal(actor(td.clone())[keys.ACTION], planner.plan(obs))
+
+
+def _loss(actor: BridgeActor, **cfg) -> BridgePPOLoss:
+    critic = TensorDictModule(
+        ValueNet(actor.planner), in_keys=[keys.OBSERVATION], out_keys=[keys.VALUE]
+    )
+    demo = TensorDict({keys.OBSERVATION: _obs(8), "expert_plan": torch.randn(8, 21)}, [8])
+    return BridgePPOLoss(actor, critic, PPOLossConfig(**cfg), lambda: demo)
+
+
+def test_gradients_reach_denoiser_classifier_and_critic():
+    actor = BridgeActor(_planner(), ActorConfig())
+    loss = _loss(actor, il_coef=0.0)
+    td = _explore(actor, _obs(8))
+    td[keys.ADVANTAGE] = torch.randn(8, 1)
+    td[keys.VALUE_TARGET] = torch.randn(8, 1)
+    # make every ratio differ from 1 so no decision sits exactly at the clip boundary
+    td[keys.LOG_PROB] = td[keys.LOG_PROB] - 1e-4
+    out = loss(td)
+    (out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]).backward()
+    for part in ("denoiser", "classifier", "encoder"):
+        grads = [p.grad for p in getattr(actor.planner, part).parameters()]
+        assert all(g is not None for g in grads), part
+        assert sum(g.abs().sum() for g in grads) > 0, part
+    assert all(p.grad is not None for p in loss.critic.parameters())
+    assert out["clip_fraction"].shape == (6,) and out["approx_kl"].shape == (6,)
+
+
+def test_il_term_is_added_and_frozen_reference_stays_put():
+    actor = BridgeActor(_planner(), ActorConfig(finetune_steps=2))
+    loss = _loss(actor, il_coef=0.5)
+    td = _explore(actor, _obs(4))
+    td[keys.ADVANTAGE] = torch.randn(4, 1)
+    td[keys.VALUE_TARGET] = torch.randn(4, 1)
+    out = loss(td)
+    assert out["loss_il"] > 0
+    out["loss_il"].backward()
+    assert all(p.grad is None for p in actor.reference.parameters())
+
+
+def test_ppo_raises_the_return_of_a_bandit():
+    """One observation, reward = -|plan - target|^2 with a target near one anchor."""
+    torch.manual_seed(0)
+    planner = _planner(n_steps=4, k=4)
+    target = planner.anchors[2] + 0.3
+    actor = BridgeActor(planner, ActorConfig(min_std_sample=0.2, min_std_logprob=0.2))
+    loss = _loss(actor, il_coef=0.0, clip_first=0.05, clip_last=0.1, entropy_coef=0.0)
+    opt = torch.optim.Adam(planner.parameters(), lr=3e-3)
+    obs = _obs(1).expand(64, -1, -1).clone()
+
+    def reward(plan: torch.Tensor) -> torch.Tensor:
+        return -(plan - target).square().mean(-1)
+
+    with torch.no_grad():
+        before = reward(_explore(actor, obs)[keys.ACTION]).mean()
+    for _ in range(15):
+        with torch.no_grad():
+            td = _explore(actor, obs)
+        r = reward(td[keys.ACTION])
+        td[keys.ADVANTAGE] = (r - r.mean()).unsqueeze(-1)
+        td[keys.VALUE_TARGET] = r.unsqueeze(-1)
+        for _ in range(4):
+            out = loss(td)
+            opt.zero_grad()
+            (out["loss_objective"]).backward()
+            opt.step()
+    with torch.no_grad():
+        after = reward(_explore(actor, obs)[keys.ACTION]).mean()
+        greedy = reward(planner.plan(obs[:1])).item()
+    assert after > before + 0.5 * abs(before)
+    assert greedy > before
