@@ -213,16 +213,15 @@ class OvertakingEnv(AbstractEnv):
         count = int(rng.integers(cfg.oncoming_count[0], cfg.oncoming_count[1] + 1))
         # Nearest first and fastest first, so no oncoming vehicle catches up with the one ahead.
         speeds = np.sort(rng.uniform(*cfg.oncoming_speed, size=count))[::-1]
-        meet = rng.uniform(*cfg.oncoming_first_meet)
-        for j in range(count):
-            x = (
-                EGO_START_X + (v0 + speeds[0]) * meet
-                if j == 0
-                else x + rng.uniform(*cfg.oncoming_gap)
-            )
-            self._others.append(
-                ScriptedVehicle(self.road, np.array([x, ONCOMING_LANE_Y]), np.pi, speeds[j])
-            )
+        meet = rng.uniform(*cfg.oncoming_first_meet)  # [s]
+        gaps = rng.uniform(*cfg.oncoming_gap, size=max(count - 1, 0))  # [m]
+        if count:
+            first = EGO_START_X + (v0 + speeds[0]) * meet
+            xs = first + np.concatenate([[0.0], np.cumsum(gaps)])
+            for x_j, v_j in zip(xs, speeds, strict=True):
+                self._others.append(
+                    ScriptedVehicle(self.road, np.array([x_j, ONCOMING_LANE_Y]), np.pi, v_j)
+                )
         self.road.vehicles.extend(self._others)
 
     # --- per control step ----------------------------------------------------------------------

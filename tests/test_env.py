@@ -1,5 +1,7 @@
 """OvertakingEnv / PlanEnv: API checks, scenario configs, seeds, determinism, bad plans."""
 
+import functools
+import pickle
 import warnings
 
 import gymnasium as gym
@@ -21,9 +23,7 @@ def test_gymnasium_check_env(family):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # check_env's advice on non-normalised Box bounds
         check_env(gym.make(envs.ENV_IDS[family]).unwrapped, skip_render_check=True)
-        plan_env = gym.make(envs.PLAN_ENV_IDS[family])
-        plan_env.reset(seed=0)
-        plan_env.step(plan_env.action_space.sample())
+        check_env(gym.make(envs.PLAN_ENV_IDS[family]).env.env, skip_render_check=True)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -36,6 +36,14 @@ def test_torchrl_check_env_specs(family):
     assert td["observation"].shape == (3, 11, 8) and td["action"].shape == (3, 21)
     assert ("next", "rewards", "progress") in td.keys(include_nested=True)
     assert td["next", "family_id"].eq(FAMILIES.index(family)).all()
+
+
+def test_torchrl_env_factory_pickles():
+    factory = functools.partial(
+        make_torchrl_env, "clear", seed=0, episode_seeds=seeds("rl_train", 4)
+    )
+    env = pickle.loads(pickle.dumps(factory))()
+    assert env.observation_spec["observation"].shape == (11, 8)
 
 
 def test_scenario_yaml_rejects_unknown_key(tmp_path):
