@@ -1,0 +1,75 @@
+"""The user's flow end to end on tiny configs: collect -> pretrain -> fine-tune -> evaluate."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(script: str, *args: str) -> subprocess.CompletedProcess:
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / script), *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("pipeline")
+    _run("collect_demos.py", "--config", "configs/tiny/collect.yaml", f"out={run}/demos")
+    _run(
+        "pretrain_il.py",
+        "--config",
+        "configs/tiny/pretrain.yaml",
+        f"data={run}/demos",
+        f"out={run}/pretrain",
+    )
+    _run(
+        "finetune_rl.py",
+        "--config",
+        "configs/tiny/finetune.yaml",
+        f"init={run}/pretrain/checkpoints/best.pt",
+        f"out={run}/finetune",
+    )
+    return run
+
+
+def test_every_stage_leaves_its_artifacts(pipeline):
+    meta = json.loads((pipeline / "demos" / "meta.json").read_text())
+    assert meta["episodes"] == 6 and meta["frames"] > 0
+    for stage in ("pretrain", "finetune"):
+        run = pipeline / stage
+        assert (run / "config.yaml").is_file()
+        assert (run / "checkpoints" / "last.pt").is_file()
+        assert (run / "checkpoints" / "best.pt").is_file()
+        assert list((run / "tensorboard").iterdir())
+
+
+def test_evaluate_a_finetuned_checkpoint(pipeline):
+    out = pipeline / "eval.json"
+    result = _run(
+        "evaluate.py",
+        "--checkpoint",
+        str(pipeline / "finetune" / "checkpoints" / "best.pt"),
+        "--scenarios",
+        "oncoming",
+        "--episodes",
+        "1",
+        "--out",
+        str(out),
+    )
+    assert "| oncoming |" in result.stdout
+    results = json.loads(out.read_text())["results"]
+    assert results["oncoming"]["episodes"] == 1
+    assert 0.0 <= results["oncoming"]["success_rate"] <= 100.0
