@@ -13,7 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((ROOT / "scripts").glob("*.py"))
 
 
-@pytest.mark.parametrize("module", ["rl_bridge", "rl_bridge.config", "rl_bridge.checkpoint", "envs"])
+@pytest.mark.parametrize(
+    "module", ["rl_bridge", "rl_bridge.config", "rl_bridge.checkpoint", "envs"]
+)
 def test_imports(module):
     importlib.import_module(module)
 
