@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup lint format test bench
+.PHONY: setup lint format test bench quickstart
 
 setup: $(STAMP)
 
@@ -30,6 +30,10 @@ format: setup
 # pytest exits 5 when it collects no test, which fails this target: an empty run never passes.
 test: setup lint
 	$(BIN)/pytest -q -m "not expensive"
+
+# The main job: collect demonstrations, pretrain, fine-tune and evaluate (configs/quickstart.yaml).
+quickstart: setup
+	$(BIN)/python scripts/quickstart.py --config configs/quickstart.yaml
 
 bench: setup
 	$(BIN)/python scripts/bench.py --out bench.json

@@ -1,17 +1,22 @@
-"""Planner latency and throughput on CPU, for scripts/bench.py's `planner` section.
+"""Planner latency and throughput, and RL collection speed: scripts/bench.py sections.
 
 Random weights and anchors suffice: the cost of a plan does not depend on what was learned.
 """
 
 from __future__ import annotations
 
+import functools
 import statistics
 import time
 from collections.abc import Callable
 
 import torch
+from torchrl.collectors import MultiSyncCollector
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from rl_bridge.actor import ActorConfig, BridgeActor
 from rl_bridge.policy import BridgePlanner, PlannerConfig
+from rl_bridge.train.finetune import TrainEnvConfig, make_env
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
 
 
@@ -61,4 +66,63 @@ def bench_planner(
         "batch1_ms": 1e3 * plan1,
         "batch64_plans_per_s": batch / plan_b,
         "encoder_share": encode1 / plan1,
+    }
+
+
+def bench_collect(
+    frames: int = 1_200, workers: int = 2, policy_steps: int = 150
+) -> dict[str, float]:
+    """Collection speed with the stochastic actor: planning steps/s of a 2-worker collector
+    (torchrl MultiSyncCollector, as fine-tuning runs it), control steps/s, and the share of a
+    planning step spent in the policy (timed in one process: actor call vs PlanEnv step).
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        cfg = PlannerConfig()
+        gen = torch.Generator().manual_seed(0)
+        anchors = torch.randn(cfg.n_anchors, PLAN_DIM, generator=gen) * 0.1
+        path_mean = torch.tensor([5.0 * (i // 2 + 1) if i % 2 == 0 else 0.0 for i in range(20)])
+        normalizer = Normalizer(torch.cat([path_mean, torch.tensor([15.0])]), torch.ones(PLAN_DIM))
+        actor = BridgeActor(BridgePlanner(cfg, anchors, normalizer).eval(), ActorConfig())
+        env_cfg = TrainEnvConfig()
+
+        env = make_env(env_cfg, 0, 0, 1)
+        td = env.reset()
+        policy_s = env_s = 0.0
+        with set_exploration_type(ExplorationType.RANDOM):
+            for _ in range(policy_steps):
+                start = time.perf_counter()
+                td = actor(td)
+                mid = time.perf_counter()
+                td = env.step(td)
+                env_s += time.perf_counter() - mid
+                policy_s += mid - start
+                td = step_mdp(td)
+                if td.get("done").any():
+                    td = env.reset()
+        env.close()
+
+        collector = MultiSyncCollector(
+            [functools.partial(make_env, env_cfg, w, 0, workers) for w in range(workers)],
+            actor,
+            frames_per_batch=frames // 4,
+            total_frames=frames,
+            num_threads=1,
+        )
+        got, start = 0, None
+        for i, batch in enumerate(collector):
+            if i == 0:  # the first batch includes worker start-up
+                start = time.perf_counter()
+                continue
+            got += batch.numel()
+        elapsed = time.perf_counter() - start
+        collector.shutdown()
+    finally:
+        torch.set_num_threads(threads)
+    steps_per_s = got / elapsed
+    return {
+        "env_steps_per_s": steps_per_s,
+        "control_steps_per_s": steps_per_s * env_cfg.control_steps,
+        "policy_share": policy_s / (policy_s + env_s),
     }

@@ -13,11 +13,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from envs.benchmark import bench_env
-from rl_bridge.benchmark import bench_planner
+from rl_bridge.benchmark import bench_collect, bench_planner
 
 SECTIONS: dict[str, Callable[[], dict[str, float]]] = {
     "env": bench_env,
     "planner": bench_planner,
+    "collect": bench_collect,
 }
 
 

@@ -14,3 +14,5 @@ eval:
   every: 2
   episodes: 1
   families: [clear, oncoming]
+env:
+  envs_per_worker: 2

@@ -21,7 +21,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.collectors import MultiSyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
-from torchrl.envs import EnvBase, RewardSum, TransformedEnv
+from torchrl.envs import EnvBase, RewardSum, SerialEnv, TransformedEnv
 from torchrl.objectives.value import GAE
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
@@ -58,6 +58,7 @@ class TrainEnvConfig:
     )
     weights: list[float] = param([0.5, 0.25, 0.25], "share of episodes of each family")
     control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
+    envs_per_worker: int = param(8, "envs each collector worker steps in series", ge=1)
 
 
 @dataclass
@@ -122,15 +123,26 @@ def check_config(cfg: FinetuneConfig) -> None:
 
 
 def make_env(cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int) -> EnvBase:
-    """Worker `worker`'s env: its own slice of the RL-training seeds, episode returns summed."""
+    """Worker `worker`'s envs, stepped in series so the policy plans for all of them in one batch
+    (a plan costs about the same at batch 1 and batch 8); each env has its own slice of the
+    RL-training seeds, and episode returns are summed (``episode_reward``).
+    """
     train = SEED_RANGES["rl_train"]
-    per_worker = len(train) // n_workers
-    start = (seed * 7_919 + worker * per_worker) % len(train)
-    episode_seeds = [train[(start + i) % len(train)] for i in range(per_worker)]
-    env = make_mixed_torchrl_env(
-        cfg.families, cfg.weights, episode_seeds[0], cfg.control_steps, episode_seeds[1:]
-    )
-    return TransformedEnv(env, RewardSum())
+    n_envs = n_workers * cfg.envs_per_worker
+    per_env = len(train) // n_envs
+    offset = (seed * 7_919) % per_env
+
+    def one(i: int) -> EnvBase:
+        first = train.start + i * per_env + offset
+        seeds = range(first, train.start + (i + 1) * per_env)
+        return make_mixed_torchrl_env(
+            cfg.families, cfg.weights, seeds[0], cfg.control_steps, seeds[1:]
+        )
+
+    fns = [
+        functools.partial(one, worker * cfg.envs_per_worker + j) for j in range(cfg.envs_per_worker)
+    ]
+    return TransformedEnv(SerialEnv(cfg.envs_per_worker, fns), RewardSum())
 
 
 def _init_planner(path: str) -> tuple[PlannerConfig, dict, str | None]:

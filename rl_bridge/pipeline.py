@@ -1,0 +1,132 @@
+"""The whole user flow in one run directory: collect -> pretrain -> fine-tune -> evaluate.
+
+``out=RUN`` holds ``demos/``, ``pretrain/``, ``finetune/`` and ``eval/``. Every stage's paths are
+derived from ``out``; a stage whose output is complete is skipped and an interrupted training
+stage resumes, so re-running the same command continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from envs import FAMILIES
+from envs.baselines import expert_planner
+from envs.metrics import markdown_table
+from envs.rollout import evaluate
+from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.collect import CollectConfig, collect_demos
+from rl_bridge.config import param, save_config
+from rl_bridge.errors import ConfigError
+from rl_bridge.evaluate import CheckpointPlanner
+from rl_bridge.train.finetune import FinetuneConfig, finetune
+from rl_bridge.train.pretrain import PretrainConfig, pretrain
+
+
+@dataclass
+class PipelineEvalConfig:
+    episodes: int = param(50, "evaluation episodes per family", ge=1)
+    families: list[str] = param(list(FAMILIES), "families to evaluate")
+    workers: int = param(2, "evaluation worker processes", ge=1)
+
+
+@dataclass
+class PipelineConfig:
+    out: str = param("runs/quickstart", "run directory of the whole pipeline")
+    collect: CollectConfig = field(default_factory=CollectConfig)
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+    finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
+    eval: PipelineEvalConfig = field(default_factory=PipelineEvalConfig)
+
+
+def stage_configs(cfg: PipelineConfig) -> tuple[CollectConfig, PretrainConfig, FinetuneConfig]:
+    """Each stage's config with its paths under ``cfg.out`` (the stages' own paths are ignored)."""
+    run = Path(cfg.out)
+    collect = replace(cfg.collect, out=str(run / "demos"))
+    pre = replace(cfg.pretrain, data=collect.out, out=str(run / "pretrain"))
+    ft = replace(
+        cfg.finetune,
+        init=str(run / "pretrain" / "checkpoints" / "best.pt"),
+        data=collect.out,
+        out=str(run / "finetune"),
+    )
+    return collect, pre, ft
+
+
+def _evaluate(name: str, factory, cfg: PipelineEvalConfig, out: Path) -> dict:
+    path = out / f"{name}.json"
+    if path.is_file():
+        return json.loads(path.read_text())["results"]
+    start = time.monotonic()
+    results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
+    payload = {"planner": name, "wall_s": time.monotonic() - start, "results": results}
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(payload, indent=2) + "\n")
+    return results
+
+
+def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
+    """Run or continue every stage; returns {planner: {family: metrics}} of the evaluation."""
+    unknown = [f for f in cfg.eval.families if f not in FAMILIES]
+    if unknown:
+        raise ConfigError(
+            f"config key 'eval.families': unknown {unknown}; allowed: {', '.join(FAMILIES)}"
+        )
+    run = Path(cfg.out)
+    save_config(cfg, run)
+    collect_cfg, pre_cfg, ft_cfg = stage_configs(cfg)
+    timings: dict[str, float] = {}
+
+    def stage(name: str) -> float:
+        timings[name] = time.monotonic()
+        print(f"\n== {name} ==", flush=True)
+        return timings[name]
+
+    stage("collect")
+    if not (Path(collect_cfg.out) / "meta.json").exists():
+        collect_demos(collect_cfg)
+    timings["collect"] = time.monotonic() - timings["collect"]
+
+    stage("pretrain")
+    pre_last = Path(pre_cfg.out) / "checkpoints" / "last.pt"
+    if not _finished(pre_last, "epoch", pre_cfg.optim.epochs):
+        pretrain(pre_cfg, resume=pre_last.exists())
+    timings["pretrain"] = time.monotonic() - timings["pretrain"]
+
+    stage("finetune")
+    ft_last = Path(ft_cfg.out) / "checkpoints" / "last.pt"
+    if not _finished(ft_last, "frames", ft_cfg.collector.total_frames):
+        finetune(ft_cfg, resume=ft_last.exists())
+    timings["finetune"] = time.monotonic() - timings["finetune"]
+
+    stage("evaluate")
+    eval_dir = run / "eval"
+    results = {
+        "expert": _evaluate("expert", expert_planner, cfg.eval, eval_dir),
+        "pretrained": _evaluate(
+            "pretrained",
+            functools.partial(CheckpointPlanner, ft_cfg.init),
+            cfg.eval,
+            eval_dir,
+        ),
+        "finetuned": _evaluate(
+            "finetuned",
+            functools.partial(CheckpointPlanner, str(Path(ft_cfg.out) / "checkpoints" / "best.pt")),
+            cfg.eval,
+            eval_dir,
+        ),
+    }
+    timings["evaluate"] = time.monotonic() - timings["evaluate"]
+    (run / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
+    for name, res in results.items():
+        print(f"\n{name} ({cfg.eval.episodes} episodes per family)\n{markdown_table(res)}")
+    print("\nwall time [s]: " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()))
+    return results
+
+
+def _finished(last: Path, counter: str, target: int) -> bool:
+    """Whether a stage's last checkpoint already reached its target (so the stage is done)."""
+    return last.exists() and load_checkpoint(last).counters.get(counter, 0) >= target
