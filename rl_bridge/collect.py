@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from envs import FAMILIES
 from envs.expert import Expert
+from envs.plan import N_PATH_POINTS
 from envs.seeds import SEED_RANGES
 from envs.wrappers import make_plan_env
 from rl_bridge.config import param, to_dict
@@ -36,6 +37,19 @@ class FilterConfig:
 
 
 @dataclass
+class PerturbConfig:
+    """Recovery data: some plans are executed with an error, the label stays the expert's plan.
+
+    Imitation alone never sees the ego off the lane centre, so a small closed-loop error grows
+    into a drift off the road (covariate shift); perturbed executions show how to recover.
+    """
+
+    prob: float = param(0.25, "share of plan steps executed with a perturbation", ge=0, le=1)
+    lateral: float = param(1.5, "[m] max lateral shift of the executed path", ge=0)
+    speed: float = param(3.0, "[m/s] max change of the executed target speed", ge=0)
+
+
+@dataclass
 class CollectConfig:
     out: str = param("runs/demos", "dataset directory to create")
     families: list[str] = param(["clear", "parked"], "families to demonstrate (in-distribution)")
@@ -45,6 +59,7 @@ class CollectConfig:
     control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
     seed: int = param(0, "seed of the filter's random 14%")
     filter: FilterConfig = field(default_factory=FilterConfig)
+    perturb: PerturbConfig = field(default_factory=PerturbConfig)
 
 
 def episode_seeds(cfg: CollectConfig) -> list[int]:
@@ -68,9 +83,19 @@ def episode_seeds(cfg: CollectConfig) -> list[int]:
 _ENVS: dict[tuple[str, int], object] = {}  # one env per family in each worker process
 
 
-def _record_episode(task: tuple[str, int, int]) -> dict[str, np.ndarray | bool]:
+def perturb_plan(plan: np.ndarray, rng: np.random.Generator, cfg: PerturbConfig) -> np.ndarray:
+    """The plan shifted sideways (ramping in over the first 20 m) and with a speed error."""
+    out = plan.copy()
+    ramp = np.minimum(1.0, np.arange(1, N_PATH_POINTS + 1) * 5.0 / 20.0)
+    out[1:-1:2] += rng.uniform(-cfg.lateral, cfg.lateral) * ramp
+    out[-1] = max(0.0, out[-1] + rng.uniform(-cfg.speed, cfg.speed))
+    return out
+
+
+def _record_episode(task: tuple[str, int, int, PerturbConfig]) -> dict[str, np.ndarray | bool]:
     """Worker: one expert episode -> its frames and whether it succeeded."""
-    family, seed, control_steps = task
+    family, seed, control_steps, perturb = task
+    rng = np.random.default_rng([seed, 1])
     torch.set_num_threads(1)
     env = _ENVS.get((family, control_steps))
     if env is None:
@@ -84,6 +109,8 @@ def _record_episode(task: tuple[str, int, int]) -> dict[str, np.ndarray | bool]:
         observations.append(obs)
         plans.append(plan)
         temporals.append(temporal)
+        if rng.random() < perturb.prob:
+            plan = perturb_plan(plan, rng, perturb)
         obs, _, terminated, truncated, info = env.step(plan)
         done = terminated or truncated
     return {
@@ -106,7 +133,7 @@ def collect_demos(cfg: CollectConfig) -> Path:
         raise ConfigError(f"{out} already holds a dataset; choose another out=DIR")
     seeds = episode_seeds(cfg)
     tasks = [
-        (family, seeds[i * cfg.episodes + j], cfg.control_steps)
+        (family, seeds[i * cfg.episodes + j], cfg.control_steps, cfg.perturb)
         for i, family in enumerate(cfg.families)
         for j in range(cfg.episodes)
     ]
@@ -119,7 +146,7 @@ def collect_demos(cfg: CollectConfig) -> Path:
         for episode_id, (task, ep) in enumerate(
             tqdm(zip(tasks, episodes, strict=True), total=len(tasks), desc="demos", unit="ep")
         ):
-            family, seed, _ = task
+            family, seed = task[:2]
             successes[family] += ep["success"]
             n = len(ep["expert_plan"])
             if cfg.filter.enabled:
