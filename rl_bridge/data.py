@@ -1,6 +1,8 @@
 """Demonstration datasets: the paper's frame filter, writing and reading memory-mapped TensorDicts.
 
-A dataset directory holds ``frames/`` (a memory-mapped TensorDict) and ``meta.json``.
+A dataset directory holds ``frames/`` (a memory-mapped TensorDict) and ``meta.json``, which also
+lists the byte size of every file under ``frames/``: memory-mapping a truncated file would silently
+extend it with zeros, so `DemoDataset.load` checks the sizes first, and refuses NaN/inf values.
 
 Shapes (N: frames, P = 21: plan numbers, M = 10: temporal waypoints, V, F: observation tokens and
 features):
@@ -24,6 +26,7 @@ from rl_bridge.errors import DatasetError
 
 DATASET_FORMAT_VERSION = 1
 FRAME_KEYS = ("observation", "expert_plan", "temporal", "episode", "step", "seed", "family")
+FLOAT_KEYS = ("observation", "expert_plan", "temporal")
 
 
 @dataclass(frozen=True)
@@ -84,10 +87,44 @@ def write_dataset(directory: str | Path, frames: TensorDict, meta: dict[str, Any
         "format_version": DATASET_FORMAT_VERSION,
         "frames": frames.batch_size[0],
         "episodes": int(frames["episode"].unique().numel()),
+        "files": _file_sizes(directory),
     }
     # meta.json last: its presence marks a complete dataset.
     (directory / "meta.json").write_text(json.dumps(meta, indent=2))
     return directory
+
+
+def _file_sizes(directory: Path) -> dict[str, int]:
+    """{path relative to the dataset: bytes} of every file under ``frames/``."""
+    return {
+        str(path.relative_to(directory)): path.stat().st_size
+        for path in sorted((directory / "frames").rglob("*"))
+        if path.is_file()
+    }
+
+
+def _check_files(directory: Path, expected: dict[str, int]) -> None:
+    """Refuse a missing or resized frame file, before memory-mapping would extend it."""
+    for name, size in expected.items():
+        path = directory / name
+        if not path.is_file():
+            raise DatasetError(f"dataset {directory} is incomplete: {name} is missing")
+        if path.stat().st_size != size:
+            raise DatasetError(
+                f"dataset {directory} is truncated or was modified: {name} holds "
+                f"{path.stat().st_size} bytes, meta.json says {size}"
+            )
+
+
+def _check_finite(directory: Path, frames: TensorDict) -> None:
+    for key in FLOAT_KEYS:
+        bad = ~torch.isfinite(frames[key].reshape(frames.batch_size[0], -1)).all(-1)
+        if bad.any():
+            first = int(bad.nonzero()[0])
+            raise DatasetError(
+                f"dataset {directory} is corrupt: {int(bad.sum())} frames hold non-finite "
+                f"(NaN or inf) {key} values, the first is frame {first}"
+            )
 
 
 class DemoDataset:
@@ -117,6 +154,7 @@ class DemoDataset:
                 f"dataset {directory} has format version {version}; this rl-bridge reads "
                 f"version {DATASET_FORMAT_VERSION}"
             )
+        _check_files(directory, meta.get("files", {}))
         try:
             frames = TensorDict.load_memmap(directory / "frames")
         except Exception as exc:
@@ -131,6 +169,7 @@ class DemoDataset:
                 f"dataset {directory} holds {frames.batch_size[0]} frames but meta.json "
                 f"says {meta.get('frames')}: it is truncated or was modified"
             )
+        _check_finite(directory, frames)
         return cls(frames, meta)
 
     def check_layout(self, obs_shape: tuple[int, ...], plan_dim: int) -> None:
