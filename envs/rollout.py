@@ -11,6 +11,9 @@ fast configuration here, more threads oversubscribe the CPU.
 Episodes are (family, seed) pairs: the first ``episodes`` seeds of ``seed_stage``'s range
 (envs.seeds) for every family, so every planner meets the same episodes. Results do not depend on
 the number of workers.
+
+``record_episode`` runs one episode in the calling process and returns its frames (the plan drawn
+on them); ``write_gif`` writes frames at the GIF rate used everywhere here.
 """
 
 from __future__ import annotations
@@ -49,6 +52,34 @@ def run_episode(env: PlanEnv, planner: Planner, seed: int, family: str) -> Episo
     return EpisodeMetrics.from_info(info, family, seed)
 
 
+def write_gif(
+    path: str | Path, frames: Sequence[np.ndarray], every: int = GIF_EVERY, last_ms: int = 0
+) -> None:
+    """frames: control-step frames (H, W, 3) -> a looping GIF of every ``every``-th one,
+    GIF_FRAME_MS each (``every=1`` for frames already picked); ``last_ms`` [ms] holds the last
+    frame longer, so the end is seen before the loop restarts."""
+    picked = np.stack(frames[::every])
+    durations = [GIF_FRAME_MS] * len(picked)
+    durations[-1] = max(durations[-1], last_ms)
+    iio.imwrite(path, picked, duration=durations, loop=0)
+
+
+def record_episode(
+    planner: Planner,
+    family: str,
+    seed: int,
+    control_steps: int = 5,
+    draw_plan: bool = True,
+) -> tuple[list[np.ndarray], EpisodeMetrics]:
+    """One rendered episode: (its control-step frames (H, W, 3), its metrics)."""
+    env = make_plan_env(family, control_steps, record_frames=True, draw_plan=draw_plan)
+    try:
+        metrics = run_episode(env, planner, seed, family)
+        return env.frames, metrics
+    finally:
+        env.close()
+
+
 def _run_tasks(
     planner_factory: Callable[[], Planner],
     tasks: Sequence[tuple[str, int, bool]],
@@ -67,8 +98,7 @@ def _run_tasks(
         env = envs[key]
         out.append(run_episode(env, planner, seed, family))
         if record and video_dir is not None:
-            path = Path(video_dir) / f"{family}.gif"
-            iio.imwrite(path, np.stack(env.frames[::GIF_EVERY]), duration=GIF_FRAME_MS, loop=0)
+            write_gif(Path(video_dir) / f"{family}.gif", env.frames)
     for env in envs.values():
         env.close()
     return out

@@ -7,6 +7,11 @@ term in ``info["rewards"]``). A plan with NaN/inf is replaced by ``fallback_plan
 at the current speed); finite values outside ``PLAN_LOW``/``PLAN_HIGH`` are clipped. Both are
 counted per episode in ``info["plans_nonfinite"]`` / ``info["plans_clipped"]``; the episode goes on.
 
+With ``record_frames`` it keeps one rgb_array frame per control step in ``frames``; with
+``draw_plan`` (the default) each frame shows the plan being tracked: the polyline from the ego's
+pose at planning time through the 10 path points, as the tracker holds it in the world frame, so a
+viewer sees what the planner intended and how the car followed it.
+
 ``make_torchrl_env`` wraps a PlanEnv in torchrl's ``GymWrapper`` with an info reader whose specs
 cover ``INFO_SPEC_KEYS`` (the metrics' inputs) and ``("rewards", term)``, so a collector's
 tensordict carries "observation" (11, 8), "action" (21,), "reward" (1,), "done", "terminated",
@@ -16,12 +21,14 @@ tensordict carries "observation" (11, 8), "action" (21,), "reward" (1,), "done",
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
+from PIL import Image, ImageDraw
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import GymWrapper
@@ -29,11 +36,12 @@ from torchrl.envs.gym_like import BaseInfoDictReader
 
 from envs.control import ControllerConfig, PlanTracker
 from envs.overtaking import OvertakingEnv
-from envs.plan import N_PATH_POINTS, PATH_ARC, PLAN_DIM, join_plan
+from envs.plan import N_PATH_POINTS, PATH_ARC, PLAN_DIM, ego_to_world, join_plan, split_plan
 from envs.scenario import ScenarioConfig
 
 PLAN_LOW = np.array([-10.0, -25.0] * N_PATH_POINTS + [0.0], dtype=np.float32)  # [m], [m/s]
 PLAN_HIGH = np.array([75.0, 25.0] * N_PATH_POINTS + [40.0], dtype=np.float32)
+PLAN_COLOR = (230, 40, 200)  # magenta: apart from the road's grey and the vehicles' colours
 REWARD_TERMS = ("progress", "collision", "offroad", "oncoming_lane", "jerk", "completion")
 # info key -> torch dtype; every one is in the last info of an episode (metrics.EpisodeMetrics).
 INFO_SPEC_KEYS: dict[str, torch.dtype] = {
@@ -73,6 +81,18 @@ def sanitize_plan(plan: np.ndarray, speed: float) -> tuple[np.ndarray, bool, boo
     return clipped.astype(np.float32), False, bool((clipped != p).any())
 
 
+def draw_path(frame: np.ndarray, pixels: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
+    """frame: (H, W, 3) uint8; pixels: (M, 2) [px] (column, row) -> a copy with the polyline
+    and a dot on every point after the first (the plan's path points) drawn on it."""
+    image = Image.fromarray(frame)
+    draw = ImageDraw.Draw(image)
+    points = [(float(c), float(r)) for c, r in pixels]
+    draw.line(points, fill=color, width=2)
+    for c, r in points[1:]:
+        draw.ellipse((c - 2, r - 2, c + 2, r + 2), fill=color)
+    return np.asarray(image)
+
+
 class PlanEnv(gym.Wrapper):
     """One step = one plan held for ``control_steps`` control steps of an OvertakingEnv."""
 
@@ -83,9 +103,11 @@ class PlanEnv(gym.Wrapper):
         controller: ControllerConfig | None = None,
         episode_seeds: Sequence[int] | None = None,
         record_frames: bool = False,
+        draw_plan: bool = True,
     ) -> None:
         """episode_seeds: seeds taken in turn by ``reset()`` calls without a seed (cycled).
-        record_frames: keep ``render()`` frames of every control step in ``self.frames``."""
+        record_frames: keep ``render()`` frames of every control step in ``self.frames`` (the
+        base env must render "rgb_array"). draw_plan: draw the tracked plan on those frames."""
         super().__init__(env)
         if control_steps < 1:
             raise ValueError("control_steps must be >= 1")
@@ -96,7 +118,9 @@ class PlanEnv(gym.Wrapper):
         self.episode_seeds = list(episode_seeds) if episode_seeds is not None else None
         self._next_seed = 0
         self.record_frames = record_frames
+        self.draw_plan = draw_plan
         self.frames: list[np.ndarray] = []
+        self._plan_world: np.ndarray | None = None  # (P + 1, 2) world [m]: ego pose, path points
         self._nonfinite = self._clipped = 0
 
     @property
@@ -112,7 +136,8 @@ class PlanEnv(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self.tracker.reset()
         self._nonfinite = self._clipped = 0
-        self.frames = [self.env.render()] if self.record_frames else []
+        self._plan_world = None
+        self.frames = [self._frame()] if self.record_frames else []
         return obs, self._plan_info(info, dict.fromkeys(REWARD_TERMS, 0.0))
 
     def step(self, plan: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -122,12 +147,17 @@ class PlanEnv(gym.Wrapper):
         self._nonfinite += nonfinite
         self._clipped += clipped
         self.tracker.set_plan(plan, ego.position, ego.heading)
+        if self.record_frames:
+            path, _ = split_plan(plan)
+            self._plan_world = ego_to_world(
+                np.concatenate([np.zeros((1, 2)), path]), ego.position, ego.heading
+            )
         total, terms = 0.0, dict.fromkeys(REWARD_TERMS, 0.0)
         for _ in range(self.control_steps):
             action = self.tracker.action(ego.position, ego.heading, ego.speed, base.dt)
             obs, reward, terminated, truncated, info = self.env.step(action)
             if self.record_frames:
-                self.frames.append(self.env.render())
+                self.frames.append(self._frame())
             total += reward
             for k, v in info["rewards"].items():
                 terms[k] += v
@@ -136,6 +166,15 @@ class PlanEnv(gym.Wrapper):
         info = self._plan_info(info, terms)
         info["plan_sanitized"] = nonfinite or clipped
         return obs, total, terminated, truncated, info
+
+    def _frame(self) -> np.ndarray:
+        """The rendered frame (H, W, 3), with the tracked plan drawn when there is one."""
+        frame = self.env.render()
+        if not self.draw_plan or self._plan_world is None:
+            return frame
+        surface = self.base.viewer.sim_surface  # its origin is the one this render used
+        pixels = np.array([surface.pos2pix(x, y) for x, y in self._plan_world])
+        return draw_path(frame, pixels, PLAN_COLOR)
 
     def _plan_info(self, info: dict, terms: dict[str, float]) -> dict:
         info = dict(info)
@@ -151,10 +190,23 @@ def make_plan_env(
     render_mode: str | None = None,
     episode_seeds: Sequence[int] | None = None,
     record_frames: bool = False,
+    draw_plan: bool = True,
 ) -> PlanEnv:
-    """A PlanEnv over ``OvertakingEnv(family)`` (also the gymnasium entry point)."""
+    """A PlanEnv over ``OvertakingEnv(family)`` (also the gymnasium entry point).
+
+    record_frames renders offscreen unless SDL_VIDEODRIVER says otherwise: pygame's "dummy"
+    driver gives black frames in highway-env 1.12, and a recording needs no window.
+    """
+    if record_frames:
+        os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
     base = OvertakingEnv(family, render_mode="rgb_array" if record_frames else render_mode)
-    return PlanEnv(base, control_steps, episode_seeds=episode_seeds, record_frames=record_frames)
+    return PlanEnv(
+        base,
+        control_steps,
+        episode_seeds=episode_seeds,
+        record_frames=record_frames,
+        draw_plan=draw_plan,
+    )
 
 
 class InfoReader(BaseInfoDictReader):
