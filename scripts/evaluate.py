@@ -3,6 +3,12 @@
     python scripts/evaluate.py --policy expert --scenarios clear,oncoming --episodes 200 \\
         --out runs/eval/expert.json
     python scripts/evaluate.py --checkpoint runs/pretrain/checkpoints/best.pt --video runs/gifs
+
+With --out FILE.json a report is written to FILE_report/ next to the JSON: report.md with the
+table, success and learning-curve PNGs, and a GIF of the planner (beside the pretrained one it was
+fine-tuned from) on one seed of oncoming, or of the first family when oncoming is not evaluated.
+--report DIR puts it elsewhere (also without --out), --no-report skips it. scripts/report.py
+combines several results into one report.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from envs.rollout import evaluate
 from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner, load_actor
+from rl_bridge.report import EvalResult, evaluation_report
 
 
 def main() -> None:
@@ -37,6 +44,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2, help="worker processes")
     parser.add_argument("--out", help="write the results JSON here")
     parser.add_argument("--video", help="write one GIF per family into this directory")
+    report = parser.add_mutually_exclusive_group()
+    report.add_argument(
+        "--report", help="write the report into this directory (default with --out: FILE_report/)"
+    )
+    report.add_argument("--no-report", action="store_true", help="write no report")
     args = parser.parse_args()
     families = [f for f in args.scenarios.split(",") if f]
     unknown = [f for f in families if f not in FAMILIES]
@@ -55,11 +67,16 @@ def main() -> None:
     wall = time.monotonic() - start
     print(f"planner: {name} ({args.episodes} episodes per family, {wall:.0f} s)")
     print(markdown_table(results))
-    if args.out:
-        out = Path(args.out)
+    out = Path(args.out) if args.out else None
+    if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         payload = {"planner": name, "wall_s": wall, "results": results}
         out.write_text(json.dumps(payload, indent=2) + "\n")
+    report_dir = args.report or (out.with_name(f"{out.stem}_report") if out else None)
+    if report_dir and not args.no_report:
+        gif_family = "oncoming" if "oncoming" in families else families[0]
+        result = EvalResult(name, results, wall, out)
+        print(f"report: {evaluation_report(result, report_dir, gif_family)}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,62 @@
+"""Write an evaluation report (report.md + PNGs + an episode GIF) from results and run directories.
+
+    python scripts/report.py --results runs/x/eval/*.json \\
+        --runs runs/x/pretrain runs/x/finetune --out runs/x/report
+
+Tables come from the results JSONs (scripts/evaluate.py --out), learning curves from each run's
+tensorboard/ directory, and the GIF replays the evaluated planners (or --gif's) on one evaluation
+seed of --gif-family with their plans drawn: by default the first of --gif-search seeds on which
+their outcomes differ.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from envs import FAMILIES
+from rl_bridge.config import run_cli
+from rl_bridge.errors import ConfigError
+from rl_bridge.report import build_report, load_result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--results", nargs="+", required=True, help="results JSONs of scripts/evaluate.py --out"
+    )
+    parser.add_argument("--runs", nargs="*", default=[], help="run directories to draw curves of")
+    parser.add_argument("--out", required=True, help="report directory (created)")
+    gif = parser.add_mutually_exclusive_group()
+    gif.add_argument(
+        "--gif",
+        nargs="+",
+        metavar="PLANNER",
+        help="checkpoints or rule planners for the GIF (default: the evaluated planners)",
+    )
+    gif.add_argument("--no-gif", action="store_true", help="write no episode GIF")
+    parser.add_argument(
+        "--gif-family", default="oncoming", choices=FAMILIES, help="scenario family of the GIF"
+    )
+    parser.add_argument("--gif-seed", type=int, help="evaluation seed of the GIF (default: search)")
+    parser.add_argument(
+        "--gif-search", type=int, default=5, help="evaluation seeds searched for the GIF's seed"
+    )
+    args = parser.parse_args()
+    if args.gif_search < 1:
+        raise ConfigError("--gif-search must be >= 1")
+    report = build_report(
+        args.out,
+        [load_result(p) for p in args.results],
+        args.runs,
+        [] if args.no_gif else args.gif,
+        args.gif_family,
+        args.gif_seed,
+        args.gif_search,
+    )
+    print(f"report: {report}")
+
+
+if __name__ == "__main__":
+    run_cli(main)
