@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,7 +42,7 @@ from rl_bridge.checkpoint import (
 )
 from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset
-from rl_bridge.errors import CheckpointError, ConfigError
+from rl_bridge.errors import CheckpointError, ConfigError, UserError
 from rl_bridge.evaluate import CheckpointPlanner, planner_from_state
 from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
 from rl_bridge.policy import PlannerConfig
@@ -49,6 +50,10 @@ from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
 
 CHECKPOINT_KIND = "finetune"
+
+
+class CollectorError(UserError):
+    """A collector worker died or stopped answering: the run stops with its progress saved."""
 
 
 @dataclass
@@ -168,6 +173,20 @@ class _DemoSampler:
         return self.frames[idx].select(keys.OBSERVATION, "expert_plan")
 
 
+def _batches(collector: MultiSyncCollector) -> Iterator[TensorDictBase]:
+    """The collector's batches; a failed worker (torchrl raises RuntimeError) -> CollectorError."""
+    batches = iter(collector)
+    while True:
+        try:
+            batch = next(batches)
+        except StopIteration:
+            return
+        except RuntimeError as exc:  # e.g. "At least one process failed: worker 0 (exit code -9)."
+            reason = str(exc).splitlines()[0].split(". ")[0].rstrip(".")
+            raise CollectorError(f"a collector worker failed ({reason})") from None
+        yield batch
+
+
 def _log_batch(logger: TensorboardLogger, batch: TensorDictBase, step: int) -> None:
     """Episode return and success per family from the episodes that ended in this batch."""
     done = batch.get(("next", keys.DONE)).reshape(-1)
@@ -279,7 +298,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     bar = tqdm(total=n_iters, initial=counters["iteration"], desc="finetune", unit="iter")
     tick = time.monotonic()
     try:
-        for batch in collector:
+        for batch in _batches(collector):
             counters["iteration"] += 1
             counters["frames"] += batch.numel()
             it, step = counters["iteration"], counters["frames"]
@@ -326,6 +345,12 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 kl=f"{stats['approx_kl_mean']:.2e}", ev=f"{stats['explained_variance']:.2f}"
             )
             tick = time.monotonic()
+    except CollectorError as exc:
+        checkpoint(last_path)
+        raise CollectorError(
+            f"{exc}; the run is saved in {last_path} (iteration {counters['iteration']}), "
+            "continue it with --resume"
+        ) from None
     finally:
         collector.shutdown()
         bar.close()
