@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime
+import itertools
 import json
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -67,8 +68,8 @@ CURVE_PANELS = (
     ("validation ADE / FDE [m]", ("val/ade", "val/fde")),
     ("anchor accuracy (validation)", ("val/top1", "val/top3")),
 )
-SMOOTH_FROM = 30  # points: longer curves get an exponential moving average over the raw line
-SMOOTH_WEIGHT = 0.9  # TensorBoard's smoothing slider
+SMOOTH_FROM = 30  # points: longer curves get a centred moving mean drawn over the faint raw line
+SMOOTH_SHARE = 0.05  # of a curve's points in the moving mean's window
 LABEL_HEIGHT = 22  # [px] text strip above each GIF panel
 END_HOLD_MS = 1500  # [ms] the final picture stays this long before the GIF loops
 
@@ -109,15 +110,30 @@ def planner_kind(spec: str) -> str:
         return "checkpoint"
 
 
-def planner_label(spec: str, kind: str) -> str:
-    """Short and unique enough for a table cell: ``fine-tuned (PPO) finetune/best``."""
+def planner_label(spec: str, kind: str, depth: int = 1) -> str:
+    """Short for a table cell: ``fine-tuned (PPO) finetune/best`` for RUN/checkpoints/best.pt,
+    with ``depth`` trailing parts of RUN (or of the file's path elsewhere)."""
     if kind == "rule":
         return f"{spec} (rule-based)"
     path = Path(spec)
-    short = (
-        f"{path.parent.parent.name}/{path.stem}" if path.parent.name == "checkpoints" else path.name
-    )
+    if path.parent.name == "checkpoints":
+        short = "/".join([*path.parent.parent.parts[-depth:], path.stem])
+    else:
+        short = "/".join(path.parts[-depth:])
     return f"{KIND_LABELS.get(kind, 'checkpoint')} {short}"
+
+
+def planner_labels(kinds: Mapping[str, str]) -> dict[str, str]:
+    """Every spec's label, with deeper paths where short ones clash (pilot/pretrain/best)."""
+    depth = dict.fromkeys(kinds, 1)
+    while True:
+        labels = {s: planner_label(s, k, depth[s]) for s, k in kinds.items()}
+        clashes = [s for s in kinds if list(labels.values()).count(labels[s]) > 1]
+        deeper = [s for s in clashes if depth[s] < len(Path(s).parts)]
+        if not deeper:
+            return labels
+        for s in deeper:
+            depth[s] += 1
 
 
 def by_kind(specs: Sequence[str], kinds: Mapping[str, str]) -> list[str]:
@@ -135,10 +151,15 @@ def make_planner(spec: str) -> Planner:
     return PLANNERS[spec]() if spec in PLANNERS else CheckpointPlanner(spec)
 
 
+def _families(evals: Sequence[EvalResult]) -> list[str]:
+    """The evaluated families, in envs order, then any others by name."""
+    seen = {f for e in evals for f in e.results}
+    return [f for f in FAMILIES if f in seen] + sorted(seen - set(FAMILIES))
+
+
 def results_table(evals: Sequence[EvalResult], labels: Mapping[str, str]) -> str:
     """Markdown, one row per (family, planner): families in envs order, planners as given."""
-    families = [f for f in FAMILIES if any(f in e.results for e in evals)]
-    families += sorted({f for e in evals for f in e.results} - set(families))
+    families = _families(evals)
     header = "| family | planner | " + " | ".join(h for _, h in TABLE_COLUMNS) + " | episodes |"
     rule = "|---" * (len(TABLE_COLUMNS) + 3) + "|"
     rows = []
@@ -153,9 +174,9 @@ def results_table(evals: Sequence[EvalResult], labels: Mapping[str, str]) -> str
 
 def plot_success(evals: Sequence[EvalResult], labels: Mapping[str, str], path: Path) -> None:
     """Grouped bars: success rate [%] per family, one bar per planner."""
-    families = [f for f in FAMILIES if any(f in e.results for e in evals)]
-    families += sorted({f for e in evals for f in e.results} - set(families))
-    fig = Figure(figsize=(1.6 + 1.5 * len(families), 3.2), layout="constrained")
+    families = _families(evals)
+    width_in = max(5.0, 1.0 + 0.5 * len(families) * (len(evals) + 1))
+    fig = Figure(figsize=(width_in, 3.0 + 0.2 * len(evals)), layout="constrained")
     ax = fig.subplots()
     width = 0.8 / len(evals)
     x = np.arange(len(families))
@@ -168,7 +189,7 @@ def plot_success(evals: Sequence[EvalResult], labels: Mapping[str, str], path: P
     ax.set_xticks(x, families)
     ax.set_ylim(0, 110)
     ax.set_ylabel("success [%]")
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=min(len(evals), 3))
+    fig.legend(loc="outside lower center", fontsize=7, ncol=2 if len(evals) > 3 else 1)
     fig.savefig(path, dpi=120)
 
 
@@ -193,12 +214,13 @@ def _match(pattern: str, tags: Sequence[str]) -> list[str]:
 
 
 def _smooth(values: np.ndarray) -> np.ndarray:
-    out = np.empty_like(values)
-    acc = values[0]
-    for i, v in enumerate(values):
-        acc = SMOOTH_WEIGHT * acc + (1 - SMOOTH_WEIGHT) * v
-        out[i] = acc
-    return out
+    """Centred moving mean (window shrinking at the ends): unlike an EMA it does not lag, so a
+    smoothed curve drops when the raw one does."""
+    half = max(1, round(SMOOTH_SHARE * len(values) / 2))
+    csum = np.concatenate([[0.0], np.cumsum(values)])
+    idx = np.arange(len(values))
+    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, len(values))
+    return (csum[hi] - csum[lo]) / (hi - lo)
 
 
 def plot_run(run: Path, path: Path) -> bool:
@@ -411,7 +433,7 @@ def build_report(
     out_dir.mkdir(parents=True, exist_ok=True)
     specs = list(dict.fromkeys(e.planner for e in evals) if gif_planners is None else gif_planners)
     kinds = {s: planner_kind(s) for s in dict.fromkeys([*(e.planner for e in evals), *specs])}
-    labels = {s: planner_label(s, k) for s, k in kinds.items()}
+    labels = planner_labels(kinds)
     # an evaluated checkpoint that is gone drops out of the default GIF; an explicit one fails
     gif_specs = [s for s in specs if gif_planners is not None or kinds[s] != "checkpoint"]
     order = by_kind([e.planner for e in evals], kinds)
@@ -448,15 +470,16 @@ def build_report(
             gif_search,
             control_steps,
         )
+        playback = "Played at twice real time."
+        if len(ordered) > 1:
+            playback = "Planners top to bottom, in sync, played at twice real time."
         lines += [
             f"## One episode: {g.family}, seed {g.seed}",
             "",
             f"![{g.family} seed {g.seed}]({g.gif.name})",
             "",
-            f"Seed {g.seed}: {g.why}. "
-            + ("Planners top to bottom, in sync, at" if len(ordered) > 1 else "At")
-            + " twice real time. The magenta line is the plan being tracked (the ego's pose when "
-            "it planned, then the plan's 10 path points), replanned every "
+            f"Seed {g.seed}: {g.why}. {playback} The magenta line is the plan being tracked (the "
+            "ego's pose when it planned, then the plan's 10 path points), replanned every "
             f"{control_steps / CONTROL_FREQUENCY:.1f} s. Still at the first episode's end: "
             f"[{g.still.name}]({g.still.name}).",
             "",
@@ -467,10 +490,12 @@ def build_report(
     curves = []
     taken: set[str] = set()
     for run in map(Path, runs):
-        name = run.name or "run"
-        while f"curves_{name}.png" in taken:
-            name += "_"
-        png = out_dir / f"curves_{name}.png"
+        stem = f"curves_{run.name or 'run'}"
+        png = out_dir / f"{stem}.png"
+        for i in itertools.count(2):
+            if png.name not in taken:
+                break
+            png = out_dir / f"{stem}_{i}.png"
         if (run / "tensorboard").is_dir() and plot_run(run, png):
             taken.add(png.name)
             curves.append(f"![learning curves of {run}]({png.name})")

@@ -29,6 +29,7 @@ from rl_bridge.report import (
     gif_times,
     lineage,
     load_result,
+    planner_labels,
     read_scalars,
     run_dir,
 )
@@ -183,6 +184,13 @@ def test_report_from_results_and_event_files(tmp_path):
     for png in ("success.png", "curves_pretrain.png", "curves_finetune.png"):
         assert f"]({png})" in text
         assert Image.open(report.parent / png).size[0] > 300
+
+
+def test_labels_of_clashing_checkpoints_grow_until_unique():
+    labels = planner_labels(
+        {"a/pilot/pre/checkpoints/best.pt": "pretrain", "b/pre/checkpoints/best.pt": "pretrain"}
+    )
+    assert list(labels.values()) == ["pretrained (IL) pilot/pre/best", "pretrained (IL) b/pre/best"]
 
 
 def test_a_bad_results_file_names_itself(tmp_path):
