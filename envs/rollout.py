@@ -2,7 +2,10 @@
 
 A planner is any callable ``planner(obs, env) -> plan``: obs the (11, 8) observation, env the
 ``PlanEnv`` (privileged planners read the true state through it, learned ones ignore it), plan a
-(21,) array. If it has a ``reset()`` method, it is called before every episode. The caller passes
+(21,) array. If it has a ``reset()`` method, it is called before every episode; if it has
+``plan_batch(obs (n, 11, 8)) -> (n, 21)`` (it needs no privileged state), each worker drives
+LOCKSTEP episodes at once with one call per plan step (recorded episodes still run alone). The
+caller passes
 a picklable zero-argument ``planner_factory`` (a module-level function or a
 ``functools.partial``); each worker process calls it once, so a learned planner loads its
 checkpoint once per worker. Workers run with one torch thread: two processes on two cores is the
@@ -32,12 +35,21 @@ from envs.scenario import FAMILIES
 from envs.seeds import seeds as seed_list
 from envs.wrappers import PlanEnv, make_plan_env
 
+LOCKSTEP = 16  # episodes a batch planner drives together in each worker
 GIF_EVERY = 2  # keep every 2nd control-step frame: 5 frames per simulated second
 GIF_FRAME_MS = 100  # [ms] so a GIF plays at twice real time
 
 
 class Planner(Protocol):
     def __call__(self, obs: np.ndarray, env: PlanEnv) -> np.ndarray: ...
+
+
+class BatchPlanner(Planner, Protocol):
+    """A planner that needs only observations, so many episodes can share one call."""
+
+    def plan_batch(self, obs: np.ndarray) -> np.ndarray:
+        """obs (n, 11, 8) -> plans (n, 21)."""
+        ...
 
 
 def run_episode(env: PlanEnv, planner: Planner, seed: int, family: str) -> EpisodeMetrics:
@@ -91,6 +103,9 @@ def _run_tasks(
     planner = planner_factory()
     envs: dict[tuple[str, bool], PlanEnv] = {}
     out = []
+    if hasattr(planner, "plan_batch"):
+        out = _run_lockstep(planner, [t for t in tasks if not t[2]], control_steps)
+        tasks = [t for t in tasks if t[2]]
     for family, seed, record in tasks:
         key = (family, record)
         if key not in envs:
@@ -100,6 +115,42 @@ def _run_tasks(
         if record and video_dir is not None:
             write_gif(Path(video_dir) / f"{family}.gif", env.frames)
     for env in envs.values():
+        env.close()
+    return out
+
+
+def _run_lockstep(
+    planner: BatchPlanner, tasks: Sequence[tuple[str, int, bool]], control_steps: int
+) -> list[EpisodeMetrics]:
+    """Episodes in groups of LOCKSTEP that advance together: one ``plan_batch`` call plans for
+    every running episode of the group (a learned plan costs about as much for 16 as for 1)."""
+    pool: dict[str, list[PlanEnv]] = {}
+    out = []
+    for start in range(0, len(tasks), LOCKSTEP):
+        group = tasks[start : start + LOCKSTEP]
+        taken: dict[str, int] = {}
+        envs = []
+        for family, _, _ in group:
+            free = pool.setdefault(family, [])
+            taken[family] = taken.get(family, 0) + 1
+            if taken[family] > len(free):
+                free.append(make_plan_env(family, control_steps))
+            envs.append(free[taken[family] - 1])
+        obs = [env.reset(seed=seed)[0] for env, (_, seed, _) in zip(envs, group, strict=True)]
+        results: list[EpisodeMetrics | None] = [None] * len(group)
+        running = list(range(len(group)))
+        while running:
+            plans = planner.plan_batch(np.stack([obs[i] for i in running]))
+            still = []
+            for i, plan in zip(running, plans, strict=True):
+                obs[i], _, terminated, truncated, info = envs[i].step(plan)
+                if terminated or truncated:
+                    results[i] = EpisodeMetrics.from_info(info, group[i][0], group[i][1])
+                else:
+                    still.append(i)
+            running = still
+        out.extend(r for r in results if r is not None)
+    for env in (e for envs_of_family in pool.values() for e in envs_of_family):
         env.close()
     return out
 

@@ -65,7 +65,11 @@ class CheckpointPlanner:
     def __init__(self, path: str | Path) -> None:
         self.actor = load_actor(path).eval()
 
-    @torch.no_grad()
     def __call__(self, obs: np.ndarray, env: object = None) -> np.ndarray:
-        out = self.actor.act(torch.as_tensor(obs, dtype=torch.float32)[None], stochastic=False)
-        return out["action"][0].numpy()
+        return self.plan_batch(obs[None])[0]
+
+    @torch.no_grad()
+    def plan_batch(self, obs: np.ndarray) -> np.ndarray:
+        """obs (n, 11, 8) -> plans (n, 21): lets the evaluation drive many episodes at once."""
+        out = self.actor.act(torch.as_tensor(obs, dtype=torch.float32), stochastic=False)
+        return out["action"].numpy()
