@@ -84,6 +84,9 @@ class OptimConfig:
     reward_scale: float = param(0.1, "multiplies rewards before GAE", gt=0)
     critic_warmup: int = param(3, "first iterations that train only the critic", ge=0)
     grad_clip: float = param(1.0, "max gradient norm of each network", gt=0)
+    target_kl: float | None = param(
+        0.02, "stop an iteration's PPO epochs once the anchor's approx KL passes this", gt=0
+    )
     demo_batch: int = param(64, "demonstration frames per minibatch for the IL term", ge=1)
     nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
 
@@ -374,7 +377,10 @@ def _ppo_epochs(
     sums: dict[str, torch.Tensor] = {}
     count = 0
     n_mb = max(flat.numel() // cfg.optim.minibatch, 1)
+    stop = False
     for _ in range(cfg.optim.epochs):
+        if stop:
+            break
         buffer.empty()
         buffer.extend(flat)
         for _ in range(n_mb):
@@ -398,10 +404,15 @@ def _ppo_epochs(
                 sums[k] = sums.get(k, 0) + v.detach()
             sums["grad_norm"] = sums.get("grad_norm", 0) + torch.tensor(guard.last_grad_norm)
             count += 1
+            target = cfg.optim.target_kl
+            if not warmup and target is not None and float(out["approx_kl"][0]) > target:
+                stop = True
+                break
     stats: dict[str, torch.Tensor | float] = {k: v / count for k, v in sums.items()}
     stats["approx_kl_mean"] = float(stats["approx_kl"].mean())
     stats["skipped_updates"] = guard.skipped
     stats["warmup"] = float(warmup)
+    stats["minibatches"] = count
     return stats
 
 
