@@ -6,6 +6,7 @@ import math
 import random
 import warnings
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -31,8 +32,10 @@ class NonFiniteGuard:
     them (``train/skipped_updates``).
     """
 
-    def __init__(self, patience: int) -> None:
+    def __init__(self, patience: int, checkpoint: Path | None = None) -> None:
+        """checkpoint: the run's last checkpoint, named in the message that stops the run."""
         self.patience = patience
+        self.checkpoint = checkpoint
         self.in_a_row = 0
         self.skipped = 0
 
@@ -49,14 +52,20 @@ class NonFiniteGuard:
         self.in_a_row += 1
         self.skipped += 1
         warnings.warn(
-            f"non-finite loss ({float(loss):.3g}) or gradient norm ({self.last_grad_norm:.3g}): "
+            f"non-finite loss ({float(loss.detach()):.3g}) or gradient norm ({self.last_grad_norm:.3g}): "
             f"update skipped ({self.in_a_row} in a row)",
             RuntimeWarning,
             stacklevel=2,
         )
         if self.in_a_row >= self.patience:
+            if self.checkpoint is None:
+                kept = "the last good checkpoint is kept"
+            elif self.checkpoint.exists():
+                kept = f"the last good checkpoint is {self.checkpoint}"
+            else:
+                kept = "no checkpoint was written yet"
             raise NonFiniteLossError(
-                f"{self.in_a_row} non-finite updates in a row; stopping (the last good checkpoint "
-                "is kept). Lower the learning rate or check the data."
+                f"{self.in_a_row} non-finite updates in a row; stopping ({kept}). "
+                "Lower the learning rate or check the data."
             )
         return False

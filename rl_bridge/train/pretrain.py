@@ -3,13 +3,17 @@
 Fits the plan normalisation and the K anchors on the training episodes, then trains encoder,
 denoiser and classifier with L1 bridge loss + nearest-anchor cross-entropy (weights 1 and 1),
 AdamW and cosine annealing with warm restarts. Checkpoints at every epoch end (``last``) and at
-the best validation loss (``best``); ``resume`` continues from ``last`` with optimiser, scheduler,
-counters and RNG states restored, so an interrupted run ends where an uninterrupted one would.
+the best validation loss (``best``), never from a model whose validation loss is NaN/inf (a run
+that diverged keeps its last good checkpoint); ``resume`` continues from ``last`` with optimiser,
+scheduler, counters and RNG states restored, so an interrupted run ends where an uninterrupted
+one would. An update skipped as non-finite is logged at once (``train/skipped_updates``).
 """
 
 from __future__ import annotations
 
+import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -157,7 +161,7 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
         restore_rng(ckpt.rng)
     save_config(cfg, run)
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
-    guard = NonFiniteGuard(cfg.optim.nonfinite_patience)
+    guard = NonFiniteGuard(cfg.optim.nonfinite_patience, last_path)
     steps_per_epoch = -(-train.batch_size[0] // cfg.optim.batch_size)
     print(
         f"pretrain: {train.batch_size[0]} train / {val.batch_size[0]} val frames, "
@@ -167,44 +171,55 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     )
     bar = tqdm(total=cfg.optim.epochs, initial=counters["epoch"], desc="pretrain", unit="epoch")
     start = time.monotonic()
-    while counters["epoch"] < cfg.optim.epochs:
-        epoch = counters["epoch"]
-        for i, batch in enumerate(
-            minibatches(train, cfg.optim.batch_size, torch.default_generator)
-        ):
-            losses = planner.il_loss(batch["observation"], batch["expert_plan"])
-            loss = losses["loss"]
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if guard.check(loss, planner.parameters(), cfg.optim.grad_clip):
-                optimizer.step()
-            scheduler.step(epoch + (i + 1) / steps_per_epoch)
-            counters["step"] += 1
-            if counters["step"] % cfg.log_every == 0:
-                step = counters["step"]
-                logger.log_scalar("losses/total", loss.item(), step)
-                logger.log_scalar("losses/bridge_l1", losses["loss_bridge"].item(), step)
-                logger.log_scalar("losses/anchor_ce", losses["loss_cls"].item(), step)
-                logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step)
-                logger.log_scalar("train/grad_norm", guard.last_grad_norm, step)
-                logger.log_scalar("train/skipped_updates", guard.skipped, step)
-        counters["epoch"] += 1
-        metrics = validate(planner, val, cfg.val_batch)
-        for k, v in metrics.items():
-            logger.log_scalar(f"val/{k}", v, counters["step"])
-        logger.log_scalar("train/elapsed_s", time.monotonic() - start, counters["step"])
-        improved = metrics["loss"] < best
-        best = min(best, metrics["loss"])
-        ckpt = _checkpoint(planner, optimizer, scheduler, cfg, counters, best, metrics)
-        save_checkpoint(last_path, ckpt)
-        if improved:
-            save_checkpoint(best_path, ckpt)
-        bar.update(1)
-        bar.set_postfix(
-            val_loss=f"{metrics['loss']:.3f}",
-            top1=f"{metrics['top1']:.2f}",
-            ade=f"{metrics['ade']:.2f}",
-        )
-    bar.close()
-    logger.experiment.flush()
+    try:
+        while counters["epoch"] < cfg.optim.epochs:
+            epoch = counters["epoch"]
+            for i, batch in enumerate(
+                minibatches(train, cfg.optim.batch_size, torch.default_generator)
+            ):
+                losses = planner.il_loss(batch["observation"], batch["expert_plan"])
+                loss = losses["loss"]
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                stepped = guard.check(loss, planner.parameters(), cfg.optim.grad_clip)
+                if stepped:
+                    optimizer.step()
+                scheduler.step(epoch + (i + 1) / steps_per_epoch)
+                counters["step"] += 1
+                if counters["step"] % cfg.log_every == 0 or not stepped:
+                    step = counters["step"]
+                    logger.log_scalar("losses/total", loss.item(), step)
+                    logger.log_scalar("losses/bridge_l1", losses["loss_bridge"].item(), step)
+                    logger.log_scalar("losses/anchor_ce", losses["loss_cls"].item(), step)
+                    logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step)
+                    logger.log_scalar("train/grad_norm", guard.last_grad_norm, step)
+                    logger.log_scalar("train/skipped_updates", guard.skipped, step)
+            counters["epoch"] += 1
+            metrics = validate(planner, val, cfg.val_batch)
+            for k, v in metrics.items():
+                logger.log_scalar(f"val/{k}", v, counters["step"])
+            logger.log_scalar("train/elapsed_s", time.monotonic() - start, counters["step"])
+            bar.update(1)
+            bar.set_postfix(
+                val_loss=f"{metrics['loss']:.3f}",
+                top1=f"{metrics['top1']:.2f}",
+                ade=f"{metrics['ade']:.2f}",
+            )
+            if not math.isfinite(metrics["loss"]):
+                warnings.warn(
+                    f"epoch {counters['epoch']}: validation loss {metrics['loss']}; the last good "
+                    f"checkpoint is kept ({last_path} is not overwritten)",
+                    RuntimeWarning,
+                    stacklevel=1,
+                )
+                continue
+            improved = metrics["loss"] < best
+            best = min(best, metrics["loss"])
+            ckpt = _checkpoint(planner, optimizer, scheduler, cfg, counters, best, metrics)
+            save_checkpoint(last_path, ckpt)
+            if improved:
+                save_checkpoint(best_path, ckpt)
+    finally:
+        bar.close()
+        logger.experiment.flush()
     return best_path
