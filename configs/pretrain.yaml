@@ -1,5 +1,5 @@
 # The default imitation pretraining run (paper Alg. 1): K = 60 anchors, AdamW 3e-4,
-# cosine annealing with warm restarts T_0 = 10, T_mult = 2; 70 epochs end the third cycle.
+# cosine annealing with warm restarts T_0 = 10, T_mult = 2; 30 epochs end the second cycle.
 data: runs/demos
 out: runs/pretrain
 seed: 0
@@ -11,6 +11,6 @@ planner:
 optim:
   lr: 3.0e-4
   batch_size: 256
-  epochs: 70
+  epochs: 30
   t0: 10
   t_mult: 2

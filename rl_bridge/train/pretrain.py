@@ -45,7 +45,7 @@ class PretrainOptimConfig:
     lr: float = param(3e-4, "AdamW learning rate (paper: 3e-4)", gt=0)
     weight_decay: float = param(1e-2, "AdamW weight decay", ge=0)
     batch_size: int = param(256, "demonstration frames per update", ge=1)
-    epochs: int = param(70, "passes over the training frames (70 ends a warm-restart cycle)", ge=1)
+    epochs: int = param(30, "passes over the training frames (30 ends a warm-restart cycle)", ge=1)
     t0: int = param(10, "epochs of the first cosine cycle (CosineAnnealingWarmRestarts T_0)", ge=1)
     t_mult: int = param(2, "growth of each next cycle (T_mult)", ge=1)
     grad_clip: float = param(1.0, "max gradient norm", gt=0)
