@@ -7,7 +7,8 @@ One file holds everything to resume or evaluate a run::
      "extra": dict}
 
 It is written to a temporary file in the same directory, fsynced and renamed over the target, so a
-kill mid-write leaves the previous checkpoint intact. It is read with
+kill mid-write leaves the previous checkpoint intact; a write that fails (a full disk) raises
+`CheckpointError` and leaves it intact too. It is read with
 ``torch.load(weights_only=True)``, which refuses pickled classes and functions.
 """
 
@@ -76,6 +77,25 @@ def restore_rng(state: dict[str, Any]) -> None:
     random.setstate((version, tuple(internal), gauss))
 
 
+class _ErrorKeepingFile:
+    """A file's ``write`` that keeps the OS error, which torch.save reports only as a
+    RuntimeError about stream positions."""
+
+    def __init__(self, fh: Any) -> None:
+        self.fh = fh
+        self.error: OSError | None = None
+
+    def write(self, data: bytes) -> int:
+        try:
+            return self.fh.write(data)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+
 def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> Path:
     """Write atomically: temp file in the target's directory, fsync, rename, fsync the directory."""
     path = Path(path)
@@ -95,10 +115,22 @@ def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
+            out = _ErrorKeepingFile(fh)
+            try:
+                torch.save(payload, out)
+            except RuntimeError:
+                if out.error is None:
+                    raise
+                raise out.error from None
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise CheckpointError(
+            f"cannot write checkpoint {path} ({exc.strerror or exc}); the previous one, if any, "
+            "is intact"
+        ) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
