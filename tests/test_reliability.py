@@ -72,6 +72,11 @@ _SERVER = textwrap.dedent(
     os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
     for fd, path in ((1, req["stdout"]), (2, req["stderr"])):
         os.dup2(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), fd)
+    if req["max_file_bytes"]:  # writes past it fail (EFBIG), as on a full disk
+        import resource, signal
+
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (req["max_file_bytes"],) * 2)
     sys.argv = req["argv"]
     code = 0
     try:
@@ -153,11 +158,13 @@ class ScriptServer:
         assert line, "the script server died (its traceback is on stderr)"
         return json.loads(line)
 
-    def start(self, script: str, *args: str | Path) -> Run:
+    def start(self, script: str, *args: str | Path, max_file_bytes: int | None = None) -> Run:
+        """max_file_bytes: no file may grow past it (a disk that is full)."""
         self.count += 1
         out, err = self.logs / f"{self.count}.out", self.logs / f"{self.count}.err"
         argv = [str(ROOT / "scripts" / script), *map(str, args)]
-        reply = self._ask({"argv": argv, "stdout": str(out), "stderr": str(err)}, timeout=120)
+        request = {"argv": argv, "stdout": str(out), "stderr": str(err)}
+        reply = self._ask({**request, "max_file_bytes": max_file_bytes}, timeout=120)
         self.unwaited.add(reply["pid"])
         return Run(reply["pid"], out, err)
 
@@ -174,8 +181,14 @@ class ScriptServer:
         assert not timed_out, f"{run.stdout.stem}: still running after {timeout} s"
         return Result(code, run.stdout.read_text(), run.stderr.read_text())
 
-    def run(self, script: str, *args: str | Path, timeout: float = 120) -> Result:
-        return self.wait(self.start(script, *args), timeout)
+    def run(
+        self,
+        script: str,
+        *args: str | Path,
+        timeout: float = 120,
+        max_file_bytes: int | None = None,
+    ) -> Result:
+        return self.wait(self.start(script, *args, max_file_bytes=max_file_bytes), timeout)
 
     def close(self) -> None:
         """Ends the server, and any run a failed test left behind."""
@@ -345,6 +358,26 @@ def test_pretrain_killed_anywhere_resumes_to_the_same_weights(server, demos, tmp
         assert torch.equal(state["exp_avg_sq"], last.optimizer["state"][i]["exp_avg_sq"])
     assert last.extra["scheduler"] == reference.extra["scheduler"]
     assert last.extra["best_val_loss"] == reference.extra["best_val_loss"]
+
+
+def test_full_disk_stops_in_one_line_and_keeps_the_last_checkpoint(server, demos, tmp_path):
+    """Resumed with files capped below a checkpoint's size, as on a full disk: the first save
+    fails, the run stops with one line and exit code 2, and last.pt is untouched."""
+    pretrain(_pretrain_cfg(demos, tmp_path, "optim.epochs=2"))
+    last = tmp_path / "checkpoints" / "last.pt"
+    before = last.read_bytes()
+    result = server.run(
+        "pretrain_il.py",
+        *("--config", TINY_PRETRAIN, f"data={demos}", f"out={tmp_path}", "optim.epochs=3"),
+        "--resume",
+        max_file_bytes=len(before) // 2,
+    )
+    lines = result.stderr.strip().splitlines()
+    assert "Traceback" not in result.stderr and result.returncode == 2, result.stderr[-3000:]
+    assert lines[-1].startswith(f"error: cannot write checkpoint {last}"), lines[-1]
+    assert last.read_bytes() == before
+    assert load_checkpoint(last).counters["epoch"] == 2
+    assert not list(last.parent.glob(".*.tmp")), "the failed write left its temp file"
 
 
 def _worker(run: Run) -> int:
