@@ -52,8 +52,8 @@ class NonFiniteGuard:
         self.in_a_row += 1
         self.skipped += 1
         warnings.warn(
-            f"non-finite loss ({float(loss.detach()):.3g}) or gradient norm ({self.last_grad_norm:.3g}): "
-            f"update skipped ({self.in_a_row} in a row)",
+            f"non-finite loss ({float(loss.detach()):.3g}) or gradient norm "
+            f"({self.last_grad_norm:.3g}): update skipped ({self.in_a_row} in a row)",
             RuntimeWarning,
             stacklevel=2,
         )
