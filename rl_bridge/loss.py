@@ -1,7 +1,8 @@
 """PPO for the bridge actor, in torchrl's LossModule style, with the imitation regulariser.
 
 Per planning step the objective has one clipped ratio per decision: the anchor choice and each
-fine-tuned bridge transition, all sharing the step's advantage. The critic is separate. Every
+fine-tuned bridge transition, all sharing the step's advantage; the anchor's term and the mean of
+the transitions' terms are added with equal weight. The critic is separate. Every
 forward also draws a batch of demonstrations and adds lambda_IL x (bridge L1 + classifier CE), so
 the in-distribution skill is held while PPO changes the out-of-distribution behaviour.
 
@@ -65,14 +66,24 @@ class BridgePPOLoss(LossModule):
         advantage = td.get(keys.ADVANTAGE).reshape(-1)
         if cfg.normalize_advantage and advantage.numel() > 1:
             advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-8)
-        loss_objective, clip_fraction, approx_kl = clipped_objective(
-            log_prob, td.get(keys.LOG_PROB), advantage, self.clip
+        old_log_prob = td.get(keys.LOG_PROB)
+        # The anchor is one decision and the chain another: each gets a full-weight term (the
+        # chain's transitions averaged), so a long chain does not dilute the anchor's gradient.
+        loss_anchor, clip_a, kl_a = clipped_objective(
+            log_prob[:, :1], old_log_prob[:, :1], advantage, self.clip[:1]
         )
+        loss_chain, clip_c, kl_c = clipped_objective(
+            log_prob[:, 1:], old_log_prob[:, 1:], advantage, self.clip[1:]
+        )
+        loss_objective = loss_anchor + loss_chain
+        clip_fraction, approx_kl = torch.cat([clip_a, clip_c]), torch.cat([kl_a, kl_c])
         value = self.critic(td.select(keys.OBSERVATION).copy()).get(keys.VALUE).reshape(-1)
         target = td.get(keys.VALUE_TARGET).reshape(-1)
         loss_critic = cfg.value_coef * (value - target).square().mean()
         out = {
             "loss_objective": loss_objective,
+            "anchor_objective": loss_anchor.detach(),
+            "chain_objective": loss_chain.detach(),
             "loss_critic": loss_critic,
             "loss_entropy": -cfg.entropy_coef * entropy.mean(),
             "anchor_entropy": entropy.mean().detach(),
