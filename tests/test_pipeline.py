@@ -26,28 +26,28 @@ def _run(script: str, *args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory) -> Path:
+    """The quickstart script on the tiny config: every stage in one run directory."""
     run = tmp_path_factory.mktemp("pipeline")
-    _run("collect_demos.py", "--config", "configs/tiny/collect.yaml", f"out={run}/demos")
-    _run(
-        "pretrain_il.py",
-        "--config",
-        "configs/tiny/pretrain.yaml",
-        f"data={run}/demos",
-        f"out={run}/pretrain",
-    )
-    _run(
-        "finetune_rl.py",
-        "--config",
-        "configs/tiny/finetune.yaml",
-        f"init={run}/pretrain/checkpoints/best.pt",
-        f"out={run}/finetune",
-    )
+    result = _run("quickstart.py", "--config", "configs/tiny/quickstart.yaml", f"out={run}")
+    assert "finetuned" in result.stdout and "| oncoming |" in result.stdout
     return run
+
+
+def test_rerun_skips_finished_stages(pipeline):
+    result = _run("quickstart.py", "--config", "configs/tiny/quickstart.yaml", f"out={pipeline}")
+    assert "demos:" not in result.stdout  # nothing collected again
+    assert "pretrain:" not in result.stderr  # no training progress bar either
 
 
 def test_every_stage_leaves_its_artifacts(pipeline):
     meta = json.loads((pipeline / "demos" / "meta.json").read_text())
     assert meta["episodes"] == 6 and meta["frames"] > 0
+    assert {p.name for p in (pipeline / "eval").glob("*.json")} == {
+        "expert.json",
+        "pretrained.json",
+        "finetuned.json",
+    }
+    assert (pipeline / "timings.json").is_file()
     for stage in ("pretrain", "finetune"):
         run = pipeline / stage
         assert (run / "config.yaml").is_file()
