@@ -36,7 +36,7 @@ from rl_bridge.policy import BridgePlanner
 @dataclass
 class ActorConfig:
     finetune_steps: int | None = param(
-        None, "K_ft: the last bridge transitions fine-tuned, a PPO term each (null: all)", ge=1
+        10, "K_ft: the last bridge transitions fine-tuned, a PPO term each (null: all)", ge=1
     )
     eta: float = param(1.0, "bridge stochasticity while exploring (1: exact posterior)", gt=0)
     min_std_sample: float = param(0.1, "std floor of sampled transitions (normalised)", ge=0)

@@ -37,7 +37,7 @@ def actor_from_checkpoint(ckpt: Checkpoint, path: Path | str) -> BridgeActor:
         if ckpt.kind == "pretrain":
             planner_cfg = from_dict(PlannerConfig, ckpt.config["planner"])
             planner = planner_from_state(planner_cfg, ckpt.model, path)
-            return BridgeActor(planner, ActorConfig())
+            return BridgeActor(planner, ActorConfig(finetune_steps=None))
         if ckpt.kind == "finetune":
             planner_cfg = from_dict(PlannerConfig, ckpt.extra["planner_config"])
             actor_cfg = from_dict(ActorConfig, ckpt.config["actor"])

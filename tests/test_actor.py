@@ -49,7 +49,9 @@ def test_recomputed_log_probs_equal_collected(finetune_steps):
 
 def test_collected_log_probs_are_the_gaussian_densities():
     planner = _planner()
-    actor = BridgeActor(planner, ActorConfig(min_std_sample=0.0, min_std_logprob=1e-3))
+    actor = BridgeActor(
+        planner, ActorConfig(finetune_steps=None, min_std_sample=0.0, min_std_logprob=1e-3)
+    )
     td = _explore(actor, _obs(4))
     logits = planner.anchor_logits(planner.encode(td[keys.OBSERVATION]))
     expected = torch.distributions.Categorical(logits=logits).log_prob(td[keys.ANCHOR])
@@ -79,7 +81,7 @@ def _loss(actor: BridgeActor, **cfg) -> BridgePPOLoss:
 
 
 def test_gradients_reach_denoiser_classifier_and_critic():
-    actor = BridgeActor(_planner(), ActorConfig())
+    actor = BridgeActor(_planner(), ActorConfig(finetune_steps=None))
     loss = _loss(actor, il_coef=0.0)
     td = _explore(actor, _obs(8))
     td[keys.ADVANTAGE] = torch.randn(8, 1)
@@ -113,7 +115,9 @@ def test_ppo_raises_the_return_of_a_bandit():
     torch.manual_seed(0)
     planner = _planner(n_steps=4, k=4)
     target = planner.anchors[2] + 0.3
-    actor = BridgeActor(planner, ActorConfig(min_std_sample=0.2, min_std_logprob=0.2))
+    actor = BridgeActor(
+        planner, ActorConfig(finetune_steps=None, min_std_sample=0.2, min_std_logprob=0.2)
+    )
     loss = _loss(actor, il_coef=0.0, clip_first=0.05, clip_last=0.1, entropy_coef=0.0)
     opt = torch.optim.Adam(planner.parameters(), lr=3e-3)
     obs = _obs(1).expand(64, -1, -1).clone()

@@ -16,3 +16,5 @@ eval:
   families: [clear, oncoming]
 env:
   envs_per_worker: 2
+actor:
+  finetune_steps: 2

@@ -19,6 +19,8 @@ pretrain:
     epochs: 3
     t0: 2
 finetune:
+  actor:
+    finetune_steps: 2
   env:
     envs_per_worker: 2
   collector:

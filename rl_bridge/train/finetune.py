@@ -61,7 +61,7 @@ class TrainEnvConfig:
     families: list[str] = param(
         ["oncoming", "clear", "parked"], "training families (oncoming-hard is held out)"
     )
-    weights: list[float] = param([0.5, 0.25, 0.25], "share of episodes of each family")
+    weights: list[float] = param([0.6, 0.2, 0.2], "share of episodes of each family")
     control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
     envs_per_worker: int = param(8, "envs each collector worker steps in series", ge=1)
 
@@ -85,7 +85,7 @@ class OptimConfig:
     critic_warmup: int = param(3, "first iterations that train only the critic", ge=0)
     grad_clip: float = param(1.0, "max gradient norm of each network", gt=0)
     target_kl: float | None = param(
-        0.02, "stop an iteration's PPO epochs once the anchor's approx KL passes this", gt=0
+        None, "stop an iteration's PPO epochs once the anchor's approx KL passes this", gt=0
     )
     demo_batch: int = param(64, "demonstration frames per minibatch for the IL term", ge=1)
     nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
