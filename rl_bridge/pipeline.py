@@ -1,8 +1,8 @@
 """The whole user flow in one run directory: collect -> pretrain -> fine-tune -> evaluate.
 
-``out=RUN`` holds ``demos/``, ``pretrain/``, ``finetune/`` and ``eval/``. Every stage's paths are
-derived from ``out``; a stage whose output is complete is skipped and an interrupted training
-stage resumes, so re-running the same command continues where it stopped.
+``out=RUN`` holds ``demos/``, ``pretrain/``, ``finetune/``, ``eval/`` and ``report/``. Every
+stage's paths are derived from ``out``; a stage whose output is complete is skipped and an
+interrupted training stage resumes, so re-running the same command continues where it stopped.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from rl_bridge.collect import CollectConfig, collect_demos
 from rl_bridge.config import param, save_config
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner
+from rl_bridge.report import build_report, load_result
 from rl_bridge.train.finetune import FinetuneConfig, finetune
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
@@ -56,13 +57,14 @@ def stage_configs(cfg: PipelineConfig) -> tuple[CollectConfig, PretrainConfig, F
     return collect, pre, ft
 
 
-def _evaluate(name: str, factory, cfg: PipelineEvalConfig, out: Path) -> dict:
+def _evaluate(name: str, spec: str, factory, cfg: PipelineEvalConfig, out: Path) -> dict:
+    """Evaluate one planner (``spec``: a rule name or a checkpoint) into ``out/<name>.json``."""
     path = out / f"{name}.json"
     if path.is_file():
         return json.loads(path.read_text())["results"]
     start = time.monotonic()
     results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
-    payload = {"planner": name, "wall_s": time.monotonic() - start, "results": results}
+    payload = {"planner": spec, "wall_s": time.monotonic() - start, "results": results}
     out.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=2) + "\n")
     return results
@@ -104,26 +106,32 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
 
     stage("evaluate")
     eval_dir = run / "eval"
+    finetuned = str(Path(ft_cfg.out) / "checkpoints" / "best.pt")
+    planners = {"expert": "expert", "pretrained": ft_cfg.init, "finetuned": finetuned}
     results = {
-        "expert": _evaluate("expert", expert_planner, cfg.eval, eval_dir),
-        "pretrained": _evaluate(
-            "pretrained",
-            functools.partial(CheckpointPlanner, ft_cfg.init),
+        name: _evaluate(
+            name,
+            spec,
+            expert_planner if spec == "expert" else functools.partial(CheckpointPlanner, spec),
             cfg.eval,
             eval_dir,
-        ),
-        "finetuned": _evaluate(
-            "finetuned",
-            functools.partial(CheckpointPlanner, str(Path(ft_cfg.out) / "checkpoints" / "best.pt")),
-            cfg.eval,
-            eval_dir,
-        ),
+        )
+        for name, spec in planners.items()
     }
     timings["evaluate"] = time.monotonic() - timings["evaluate"]
+
+    stage("report")
+    report = build_report(
+        run / "report",
+        [load_result(eval_dir / f"{name}.json") for name in planners],
+        runs=[pre_cfg.out, ft_cfg.out],
+    )
+    timings["report"] = time.monotonic() - timings["report"]
     (run / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
     for name, res in results.items():
         print(f"\n{name} ({cfg.eval.episodes} episodes per family)\n{markdown_table(res)}")
     print("\nwall time [s]: " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()))
+    print(f"report: {report}")
     return results
 
 
