@@ -6,8 +6,8 @@ Shapes:
     obs: (..., N, F) float32 for plan/plan_top_k, (B, N, F) elsewhere.
     raw plans: (..., D) in metres and m/s; everything the bridge sees is normalised.
 
-Composition for the RL actor: `encode` once per observation, then `anchor_logits`, `value`
-and one `denoise` per bridge step, all on the same PlanContext.
+Composition for the RL actor: `encode` once per observation, then `anchor_logits` and one
+`denoise` per bridge step, all on the same PlanContext.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from rl_bridge.bridge import BridgeChain, VPBridgeSchedule, bridge_chain, bridge
 from rl_bridge.config import param
 from rl_bridge.nets import (
     AnchorClassifier,
-    Critic,
     Denoiser,
     NetConfig,
     Scene,
@@ -63,7 +62,9 @@ class PlanContext(NamedTuple):
 
 
 class BridgePlanner(nn.Module):
-    """Encoder, denoiser, anchor classifier and critic, with anchors and normaliser as buffers.
+    """Encoder, denoiser and anchor classifier, with anchors and normaliser as buffers.
+
+    The RL critic is separate (rl_bridge.actor.ValueNet), so it is not part of the planner.
 
     The state_dict therefore holds every tensor needed to plan; `from_state_dict` rebuilds the
     planner from a config and a state_dict without a separate anchors file.
@@ -81,7 +82,6 @@ class BridgePlanner(nn.Module):
         self.encoder = SceneEncoder(cfg.net)
         self.denoiser = Denoiser(cfg.net)
         self.classifier = AnchorClassifier(cfg.net)
-        self.critic = Critic(cfg.net)
         self.register_buffer("anchors", anchors.detach().float().clone())
         self.register_buffer("norm_mean", normalizer.mean.clone())
         self.register_buffer("norm_std", normalizer.std.clone())
@@ -116,10 +116,6 @@ class BridgePlanner(nn.Module):
     def anchor_logits(self, ctx: PlanContext) -> Tensor:
         """-> (B, K) logits of h_phi over the planner's anchors."""
         return self.classifier(ctx.scene, self.anchors)
-
-    def value(self, ctx: PlanContext) -> Tensor:
-        """-> (B,) critic values V(z)."""
-        return self.critic(ctx.scene)
 
     def denoise(self, ctx: PlanContext, x_t: Tensor, t: float | Tensor, x_T: Tensor) -> Tensor:
         """x_theta: x_t (B, D), t float or (B,), anchor x_T (B, D) -> x0_hat (B, D), normalised."""

@@ -50,7 +50,6 @@ def test_plan_shapes() -> None:
     assert torch.equal(idx[:, 0], planner.anchor_logits(planner.encode(_obs(5))).argmax(-1))
     torch.testing.assert_close(plans[:, 0], planner.plan(_obs(5)))
     ctx = planner.encode(_obs(5))
-    assert planner.value(ctx).shape == (5,)
     chain = planner.run_bridge(ctx, planner.anchors[:5], eta=1.0, min_std=0.1)
     assert chain.samples.shape == (5, CFG.n_steps + 1, PLAN_DIM)
     assert chain.means.shape == chain.stds.shape == (5, CFG.n_steps, PLAN_DIM)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from tensordict import TensorDict
+from synthetic import demo_frames
 
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import from_dict, load_config
@@ -32,28 +32,7 @@ TINY = [
 
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory) -> Path:
-    """Plans that depend on the observation: the lateral offset follows feature 1 of row 1."""
-    gen = torch.Generator().manual_seed(0)
-    n = 320
-    obs = torch.randn(n, 11, 8, generator=gen)
-    obs[..., 0] = 1.0
-    xs = torch.arange(1, 11).float() * 5.0
-    lateral = obs[:, 1, 1:2].sign() * 3.5 * (xs / 50.0)
-    path = torch.stack([xs.expand(n, -1), lateral], dim=-1).reshape(n, 20)
-    speed = 20.0 + 5.0 * obs[:, 0, 2:3]
-    frames = TensorDict(
-        {
-            "observation": obs,
-            "expert_plan": torch.cat([path, speed], dim=-1),
-            "temporal": torch.zeros(n, 10, 2),
-            "episode": torch.arange(n) // 16,
-            "step": torch.arange(n) % 16,
-            "seed": torch.arange(n) // 16,
-            "family": torch.zeros(n, dtype=torch.long),
-        },
-        batch_size=[n],
-    )
-    return write_dataset(tmp_path_factory.mktemp("demos") / "d", frames, {})
+    return write_dataset(tmp_path_factory.mktemp("demos") / "d", demo_frames(), {})
 
 
 def _cfg(demos: Path, out: Path, *extra: str) -> PretrainConfig:

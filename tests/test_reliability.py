@@ -27,8 +27,8 @@ from pathlib import Path
 
 import pytest
 import torch
+from synthetic import demo_frames
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-from tensordict import TensorDict
 
 from rl_bridge.checkpoint import FORMAT_VERSION, Checkpoint, load_checkpoint
 from rl_bridge.config import load_config
@@ -207,31 +207,9 @@ def server(tmp_path_factory) -> Iterator[ScriptServer]:
     srv.close()
 
 
-def _frames(n: int = 320) -> TensorDict:
-    """Demonstrations whose plan follows the observation (as in test_pretrain)."""
-    gen = torch.Generator().manual_seed(0)
-    obs = torch.randn(n, 11, 8, generator=gen)
-    xs = torch.arange(1, 11).float() * 5.0
-    lateral = obs[:, 1, 1:2].sign() * 3.5 * (xs / 50.0)
-    path = torch.stack([xs.expand(n, -1), lateral], dim=-1).reshape(n, 20)
-    speed = 20.0 + 5.0 * obs[:, 0, 2:3]
-    return TensorDict(
-        {
-            "observation": obs,
-            "expert_plan": torch.cat([path, speed], dim=-1),
-            "temporal": torch.zeros(n, 10, 2),
-            "episode": torch.arange(n) // 16,
-            "step": torch.arange(n) % 16,
-            "seed": torch.arange(n) // 16,
-            "family": torch.zeros(n, dtype=torch.long),
-        },
-        batch_size=[n],
-    )
-
-
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory) -> Path:
-    return write_dataset(tmp_path_factory.mktemp("demos") / "d", _frames(), {})
+    return write_dataset(tmp_path_factory.mktemp("demos") / "d", demo_frames(), {})
 
 
 def _pretrain_cfg(demos: Path, out: Path, *extra: str) -> PretrainConfig:
@@ -622,7 +600,7 @@ def bad_inputs(demos, pretrained, tmp_path_factory) -> dict[str, Path]:
     paths["typo_yaml"].write_text(f"data: {demos}\nout: {tmp}/typo\noptim:\n  epoch: 3\n")
     paths["broken_yaml"] = tmp / "broken.yaml"
     paths["broken_yaml"].write_text("optim: [epochs: 3\n")
-    paths["no_frames"] = write_dataset(tmp / "no_frames", _frames()[:0], {})
+    paths["no_frames"] = write_dataset(tmp / "no_frames", demo_frames()[:0], {})
     paths["bad_meta"] = _copy_dataset(demos, tmp / "bad_meta")
     (paths["bad_meta"] / "meta.json").write_text('{"format_version": 1, "fra')
     paths["truncated"] = _copy_dataset(demos, tmp / "truncated")
@@ -630,7 +608,7 @@ def bad_inputs(demos, pretrained, tmp_path_factory) -> dict[str, Path]:
     memmap.write_bytes(memmap.read_bytes()[:1000])
     paths["no_frames_dir"] = _copy_dataset(demos, tmp / "no_frames_dir")
     subprocess.run(["rm", "-r", str(paths["no_frames_dir"] / "frames")], check=True)
-    nan_frames = _frames()
+    nan_frames = demo_frames()
     nan_frames["expert_plan"][7, 3] = float("nan")
     paths["nan_demos"] = write_dataset(tmp / "nan_demos", nan_frames, {})
     paths["run"] = tmp / "run"
