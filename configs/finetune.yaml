@@ -10,10 +10,10 @@ env:
 collector:
   workers: 2
   frames_per_batch: 640
-  total_frames: 96000
+  total_frames: 128000
 optim:
   lr_actor: 3.0e-5
   target_kl: null
 eval:
   every: 20
-  episodes: 20
+  episodes: 50

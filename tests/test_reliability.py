@@ -562,6 +562,10 @@ BAD_INPUTS: dict[str, tuple[tuple[str, ...], str]] = {
         (*_FT, "init={ckpt}", "env.families=[oncoming-hard]", "env.weights=[1.0]"),
         "held out",
     ),
+    "no training family evaluated": (
+        (*_FT, "init={ckpt}", "eval.families=[oncoming-hard]"),
+        "eval.families",
+    ),
     "unknown scenario (collect)": ((*_COLLECT, "families=[nope]"), "nope"),
     "demo seeds overlap the eval seeds": ((*_COLLECT, "seed_start=1000000"), "eval"),
     "demo seeds run into the RL seeds": ((*_COLLECT, "seed_start=99999"), "rl_train"),

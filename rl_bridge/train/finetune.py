@@ -70,7 +70,7 @@ class TrainEnvConfig:
 class CollectorConfig:
     workers: int = param(2, "collector worker processes (synchronous)", ge=1)
     frames_per_batch: int = param(640, "planning steps per PPO iteration, all workers", ge=2)
-    total_frames: int = param(96_000, "planning steps of the whole run", ge=2)
+    total_frames: int = param(128_000, "planning steps of the whole run", ge=2)
 
 
 @dataclass
@@ -123,6 +123,11 @@ def check_config(cfg: FinetuneConfig) -> None:
             )
     if "oncoming-hard" in cfg.env.families:
         raise ConfigError("config key 'env.families': 'oncoming-hard' is held out of training")
+    if not set(cfg.eval.families) & set(cfg.env.families):
+        raise ConfigError(
+            "config key 'eval.families': evaluate at least one training family "
+            f"({', '.join(cfg.env.families)}); they choose best.pt"
+        )
     if len(cfg.env.weights) != len(cfg.env.families):
         raise ConfigError(
             f"config key 'env.weights': {len(cfg.env.weights)} weights for "
@@ -151,6 +156,16 @@ def make_env(cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int) -> Env
         functools.partial(one, worker * cfg.envs_per_worker + j) for j in range(cfg.envs_per_worker)
     ]
     return TransformedEnv(SerialEnv(cfg.envs_per_worker, fns), RewardSum())
+
+
+def selection_score(results: dict[str, dict[str, float]], train_families: list[str]) -> float:
+    """Mean evaluation success over the training families, which picks ``best.pt``.
+
+    Held-out families (oncoming-hard) are evaluated and logged but never choose the checkpoint,
+    so their numbers stay a test of generalisation.
+    """
+    picked = [results[f]["success_rate"] for f in train_families if f in results]
+    return sum(picked) / len(picked)
 
 
 def _init_planner(path: str) -> tuple[PlannerConfig, dict, str | None]:
@@ -330,13 +345,13 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             )
             if it % cfg.eval.every == 0 or counters["frames"] >= cfg.collector.total_frames:
                 results = evaluate_now()
-                mean_success = sum(r["success_rate"] for r in results.values()) / len(results)
+                score = selection_score(results, cfg.env.families)
                 for fam, r in results.items():
                     for metric in ("success_rate", "driving_score", "collision_rate"):
                         logger.log_scalar(f"eval/{metric}_{fam}", r[metric], step)
-                logger.log_scalar("eval/mean_success", mean_success, step)
-                if mean_success > best:
-                    best = mean_success
+                logger.log_scalar("eval/mean_success", score, step)
+                if score >= best:  # a tie goes to the later, longer-trained weights
+                    best = score
                     checkpoint(best_path, results)
                 bar.write(
                     f"iter {it} frames {step}: eval success "
