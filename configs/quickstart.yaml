@@ -1,4 +1,4 @@
-# The main job, small enough for a laptop CPU (about 20 minutes on 2 cores): expert demos,
+# The main job, small enough for a laptop CPU (about 8 minutes on 2 cores): expert demos,
 # imitation pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on
 # every family. Everything lands in `out`; running the command again resumes.
 out: runs/quickstart

@@ -6,6 +6,7 @@ Random weights and anchors suffice: the cost of a plan does not depend on what w
 from __future__ import annotations
 
 import functools
+import gc
 import statistics
 import time
 from collections.abc import Callable
@@ -118,6 +119,10 @@ def bench_collect(
             got += batch.numel()
         elapsed = time.perf_counter() - start
         collector.shutdown()
+        # torchrl 0.14's weight-sync scheme finalises by starting a queue thread, which hangs if it
+        # is left to interpreter exit; free it while the interpreter still runs.
+        del collector
+        gc.collect()
     finally:
         torch.set_num_threads(threads)
     steps_per_s = got / elapsed
