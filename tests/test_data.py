@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from tensordict import TensorDict
+from synthetic import demo_frames
 
 from rl_bridge.data import DemoDataset, changed_frames, filter_frames, minibatches, write_dataset
 from rl_bridge.errors import DatasetError
@@ -44,23 +44,8 @@ def test_filter_keeps_changed_frames_and_about_the_given_share_of_the_rest():
     assert mask[rest].mean() == pytest.approx(0.14, abs=0.01)
 
 
-def _frames(n: int = 40) -> TensorDict:
-    return TensorDict(
-        {
-            "observation": torch.randn(n, 11, 8),
-            "expert_plan": torch.randn(n, 21),
-            "temporal": torch.randn(n, 10, 2),
-            "episode": torch.arange(n) // 8,
-            "step": torch.arange(n) % 8,
-            "seed": torch.arange(n) // 8,
-            "family": torch.zeros(n, dtype=torch.long),
-        },
-        batch_size=[n],
-    )
-
-
 def test_round_trip_and_split_by_whole_episodes(tmp_path):
-    frames = _frames()
+    frames = demo_frames(40)
     write_dataset(tmp_path / "d", frames, {"families": ["clear"]})
     ds = DemoDataset.load(tmp_path / "d")
     assert torch.equal(ds.frames["expert_plan"], frames["expert_plan"])
@@ -78,9 +63,9 @@ def test_missing_empty_corrupt_and_mismatched_datasets(tmp_path):
     (tmp_path / "half").mkdir()
     with pytest.raises(DatasetError, match=r"no meta\.json"):
         DemoDataset.load(tmp_path / "half")
-    write_dataset(tmp_path / "d", _frames(), {})
+    write_dataset(tmp_path / "d", demo_frames(40), {})
     with pytest.raises(DatasetError, match="already holds a dataset"):
-        write_dataset(tmp_path / "d", _frames(), {})
+        write_dataset(tmp_path / "d", demo_frames(40), {})
     ds = DemoDataset.load(tmp_path / "d")
     with pytest.raises(DatasetError, match="does not match"):
         ds.check_layout((11, 9), 21)
@@ -91,6 +76,6 @@ def test_missing_empty_corrupt_and_mismatched_datasets(tmp_path):
     (tmp_path / "d" / "meta.json").write_text("{not json")
     with pytest.raises(DatasetError, match="corrupt"):
         DemoDataset.load(tmp_path / "d")
-    write_dataset(tmp_path / "empty", _frames(0), {})
+    write_dataset(tmp_path / "empty", demo_frames(0), {})
     with pytest.raises(DatasetError, match="empty"):
         DemoDataset.load(tmp_path / "empty")
