@@ -1,9 +1,12 @@
-# The default PPO fine-tuning run from the default pretrained checkpoint.
+# The default PPO fine-tuning run from the default pretrained checkpoint (about 12 minutes on
+# 2 cores). The recipe: 2 PPO epochs of 20 minibatches of 64 plans per 640 collected, the last 5
+# of 20 bridge steps tuned, and the learner on both cores while the collector workers wait.
 init: runs/pretrain/checkpoints/best.pt
 out: runs/finetune
 seed: 0
+threads: 2            # set 1 if another job shares the CPU: 2 threads on a loaded CPU run ~4x slower
 actor:
-  finetune_steps: 10   # the last 10 of 20 bridge steps; a frozen pretrained copy runs the rest
+  finetune_steps: 5   # the last 5 of 20 bridge steps; a frozen pretrained copy runs the rest
 env:
   families: [oncoming, clear, parked]
   weights: [0.6, 0.2, 0.2]
@@ -13,7 +16,11 @@ collector:
   total_frames: 128000
 optim:
   lr_actor: 3.0e-5
+  epochs: 2
+  minibatch: 64
+  demo_batch: 32
   target_kl: null
 eval:
   every: 20
   episodes: 50
+  families: [oncoming, clear, parked]  # oncoming-hard is held out: evaluate.py measures it

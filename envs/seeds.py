@@ -12,6 +12,7 @@ import itertools
 SEED_RANGES: dict[str, range] = {
     "demo": range(0, 100_000),
     "rl_train": range(100_000, 200_000),
+    "validation": range(500_000, 600_000),  # fine-tuning's own evaluations: they choose best.pt
     "eval": range(1_000_000, 1_100_000),
 }
 

@@ -1,9 +1,11 @@
 """The planner as a stochastic torchrl actor: anchor ~ Categorical, then a Gaussian bridge chain.
 
-One planning step samples the anchor index k ~ Categorical(h_phi(z)) and runs the bridge with
-eta = 1 (the exact bridge posterior) and a std floor, so every transition is a Gaussian with an
-exact log-density. The last K_ft transitions belong to the trainable planner and get a PPO term
-each; the earlier ones run a frozen copy of the pretrained planner. Under
+One planning step samples the anchor index k ~ Categorical(softmax(h_phi(z) / tau)) and runs the
+bridge with eta = 1 (the exact bridge posterior) and a std floor, so every transition is a
+Gaussian with an exact log-density. A temperature tau < 1 keeps the sampled anchors near the
+classifier's argmax, the one evaluation drives with. The last K_ft transitions belong to the
+trainable planner and get a PPO term each; the earlier ones run a frozen copy of the pretrained
+planner. Under
 ``set_exploration_type(DETERMINISTIC)`` (or no exploration context) the actor is the pretrained
 procedure: classifier argmax and the eta = 0 chain.
 
@@ -36,11 +38,16 @@ from rl_bridge.policy import BridgePlanner
 @dataclass
 class ActorConfig:
     finetune_steps: int | None = param(
-        10, "K_ft: the last bridge transitions fine-tuned, a PPO term each (null: all)", ge=1
+        5, "K_ft: the last bridge transitions fine-tuned, a PPO term each (null: all)", ge=1
     )
     eta: float = param(1.0, "bridge stochasticity while exploring (1: exact posterior)", gt=0)
     min_std_sample: float = param(0.1, "std floor of sampled transitions (normalised)", ge=0)
     min_std_logprob: float = param(0.1, "std floor when evaluating log-probs (normalised)", gt=0)
+    anchor_temperature: float = param(
+        1.0,
+        "the anchor is sampled from softmax(logits / this); below 1 explores nearer argmax",
+        gt=0,
+    )
 
 
 class BridgeActor(TensorDictModuleBase):
@@ -86,7 +93,7 @@ class BridgeActor(TensorDictModuleBase):
         planner, cfg = self.planner, self.cfg
         ctx = planner.encode(obs)
         ref_ctx = self.reference.encode(obs) if self.reference is not None else None
-        logits = planner.anchor_logits(ctx)
+        logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
         if stochastic:
             probs = logits.softmax(-1)
             anchor = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
@@ -128,7 +135,7 @@ class BridgeActor(TensorDictModuleBase):
         planner, cfg = self.planner, self.cfg
         b, k = chain.shape[0], chain.shape[1] - 1
         ctx = planner.encode(obs)
-        logits = planner.anchor_logits(ctx)
+        logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
         log_softmax = logits.log_softmax(-1)
         entropy = -(log_softmax.exp() * log_softmax).sum(-1)
         anchor_lp = log_softmax.gather(-1, anchor.unsqueeze(-1))

@@ -1,4 +1,5 @@
-"""Planner latency and throughput, and RL collection speed: scripts/bench.py sections.
+"""Planner latency and throughput, RL collection speed and the split of a PPO iteration:
+scripts/bench.py sections.
 
 Random weights and anchors suffice: the cost of a plan does not depend on what was learned.
 """
@@ -8,16 +9,24 @@ from __future__ import annotations
 import functools
 import gc
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
 
 import torch
+from tensordict import TensorDict
 from torchrl.collectors import MultiSyncCollector
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from rl_bridge.actor import ActorConfig, BridgeActor
+from rl_bridge.checkpoint import Checkpoint, save_checkpoint
+from rl_bridge.config import load_config, to_dict
+from rl_bridge.data import write_dataset
 from rl_bridge.policy import BridgePlanner, PlannerConfig
-from rl_bridge.train.finetune import TrainEnvConfig, make_env
+from rl_bridge.report import read_scalars
+from rl_bridge.train.finetune import FinetuneConfig, TrainEnvConfig, finetune, make_env
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
 
 
@@ -70,6 +79,85 @@ def bench_planner(
     }
 
 
+def _random_planner(cfg: PlannerConfig, seed: int = 0) -> BridgePlanner:
+    """Random weights; anchors and normaliser that give straight plans at about 15 m/s."""
+    gen = torch.Generator().manual_seed(seed)
+    anchors = torch.randn(cfg.n_anchors, PLAN_DIM, generator=gen) * 0.1
+    path_mean = torch.tensor([5.0 * (i // 2 + 1) if i % 2 == 0 else 0.0 for i in range(20)])
+    normalizer = Normalizer(torch.cat([path_mean, torch.tensor([15.0])]), torch.ones(PLAN_DIM))
+    return BridgePlanner(cfg, anchors, normalizer)
+
+
+def _synthetic_demos(directory: Path, n: int = 2_048, seed: int = 0) -> None:
+    """A demonstration set of the real layout (random scenes, straight plans) for the IL term."""
+    gen = torch.Generator().manual_seed(seed)
+    net = PlannerConfig().net
+    obs = torch.randn(n, net.n_tokens, net.n_features, generator=gen)
+    obs[..., 0] = (torch.rand(n, net.n_tokens, generator=gen) < 0.7).float()
+    xs = 5.0 * torch.arange(1, 11).float()
+    path = torch.stack([xs.expand(n, -1), torch.zeros(n, 10)], dim=-1).reshape(n, 20)
+    speed = 15.0 + 3.0 * torch.randn(n, 1, generator=gen)
+    frames = TensorDict(
+        {
+            "observation": obs,
+            "expert_plan": torch.cat([path, speed], -1),
+            "temporal": torch.zeros(n, 10, 2),
+            "episode": torch.arange(n) // 32,
+            "step": torch.arange(n) % 32,
+            "seed": torch.arange(n) // 32,
+            "family": torch.zeros(n, dtype=torch.long),
+        },
+        batch_size=[n],
+    )
+    write_dataset(directory, frames, {"synthetic": True})
+
+
+def bench_finetune(
+    config: str | None = "configs/finetune.yaml", iterations: int = 6
+) -> dict[str, float]:
+    """Seconds of collection and of the learner's update per PPO iteration of the fine-tuning
+    config (its PPO settings, envs and collector), from a random planner and synthetic demos.
+
+    Runs ``iterations`` real iterations of ``finetune`` without critic warm-up (every iteration
+    updates the actor, as after warm-up) and reads its ``time/*`` scalars; the medians leave out
+    the first iteration, whose collection includes the workers' start-up. Evaluation is not
+    timed (one episode at the end only).
+    """
+    base = load_config(FinetuneConfig, config, [])
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        planner_cfg = PlannerConfig()
+        _synthetic_demos(root / "demos")
+        save_checkpoint(
+            root / "init.pt",
+            Checkpoint(
+                kind="pretrain",
+                model=_random_planner(planner_cfg).state_dict(),
+                config={"planner": to_dict(planner_cfg), "data": str(root / "demos")},
+            ),
+        )
+        frames = base.collector.frames_per_batch
+        cfg = replace(
+            base,
+            init=str(root / "init.pt"),
+            data=str(root / "demos"),
+            out=str(root / "run"),
+            collector=replace(base.collector, total_frames=frames * iterations),
+            optim=replace(base.optim, critic_warmup=0),
+            eval=replace(base.eval, every=iterations, episodes=1, families=["clear"]),
+        )
+        finetune(cfg)
+        scalars = read_scalars(root / "run" / "tensorboard")
+    collect_s = scalars["time/collect_s"][1][1:]
+    learn_s = scalars["time/learn_s"][1][1:]
+    return {
+        "collect_s_per_iter": statistics.median(collect_s.tolist()),
+        "learn_s_per_iter": statistics.median(learn_s.tolist()),
+        "plans_per_iter": frames,
+        "learn_over_collect": statistics.median((learn_s / collect_s).tolist()),
+    }
+
+
 def bench_collect(
     frames: int = 1_200, workers: int = 2, policy_steps: int = 150
 ) -> dict[str, float]:
@@ -80,12 +168,7 @@ def bench_collect(
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        cfg = PlannerConfig()
-        gen = torch.Generator().manual_seed(0)
-        anchors = torch.randn(cfg.n_anchors, PLAN_DIM, generator=gen) * 0.1
-        path_mean = torch.tensor([5.0 * (i // 2 + 1) if i % 2 == 0 else 0.0 for i in range(20)])
-        normalizer = Normalizer(torch.cat([path_mean, torch.tensor([15.0])]), torch.ones(PLAN_DIM))
-        actor = BridgeActor(BridgePlanner(cfg, anchors, normalizer).eval(), ActorConfig())
+        actor = BridgeActor(_random_planner(PlannerConfig()).eval(), ActorConfig())
         env_cfg = TrainEnvConfig()
 
         env = make_env(env_cfg, 0, 0, 1)

@@ -311,27 +311,47 @@ def gif_times(lengths: Sequence[int]) -> list[int]:
 
 
 def choose_seed(
-    planners: Sequence[Planner], family: str, candidates: Sequence[int], control_steps: int
+    planners: Sequence[Planner],
+    family: str,
+    candidates: Sequence[int],
+    control_steps: int,
+    improved: tuple[int, int] | None = None,
 ) -> tuple[int, str]:
-    """(seed, why): the first candidate on which the planners' outcomes (success or not) differ,
-    so the GIF shows what changed; the first candidate when they agree on every one."""
-    if len(planners) > 1 and len(candidates) > 1:
-        env = make_plan_env(family, control_steps)
-        try:
-            for seed in candidates:
-                if len({run_episode(env, p, seed, family).success for p in planners}) > 1:
-                    why = (
-                        f"the first of the first {len(candidates)} evaluation seeds of {family} "
-                        "on which the planners' outcomes differ"
-                    )
-                    return seed, why
-        finally:
-            env.close()
-        return candidates[0], (
-            f"the first evaluation seed of {family}; the planners' outcomes agree on the first "
-            f"{len(candidates)}"
+    """(seed, why) of the episode the report shows, by the first rule that any candidate meets:
+
+    1. with ``improved = (i, j)`` (planner i pretrained, planner j fine-tuned from it): the first
+       candidate on which planner i fails and planner j succeeds, the change the table reports;
+    2. the first candidate on which the planners' outcomes (success or not) differ;
+    3. the first candidate.
+    """
+    if len(planners) < 2 or len(candidates) < 2:
+        return candidates[0], f"the first evaluation seed of {family}"
+    first = f"the first of the first {len(candidates)} evaluation seeds of {family}"
+    differ = None
+    env = make_plan_env(family, control_steps)
+    try:
+        for seed in candidates:
+            success = [run_episode(env, p, seed, family).success for p in planners]
+            if improved is not None and not success[improved[0]] and success[improved[1]]:
+                return (
+                    seed,
+                    f"{first} on which the pretrained planner fails and the fine-tuned succeeds",
+                )
+            if differ is None and len(set(success)) > 1:
+                if improved is None:
+                    return seed, f"{first} on which the planners' outcomes differ"
+                differ = seed
+    finally:
+        env.close()
+    if differ is not None:
+        return differ, (
+            f"{first} on which the planners' outcomes differ (on none of them does the "
+            "pretrained planner fail where the fine-tuned one succeeds)"
         )
-    return candidates[0], f"the first evaluation seed of {family}"
+    return candidates[0], (
+        f"the first evaluation seed of {family}; the planners' outcomes agree on the first "
+        f"{len(candidates)}"
+    )
 
 
 @dataclass(frozen=True)
@@ -362,20 +382,22 @@ def episode_gif(
     out_dir: str | Path,
     family: str = "oncoming",
     seed: int | None = None,
-    search: int = 5,
+    search: int = 10,
     control_steps: int = 5,
+    improved: tuple[int, int] | None = None,
 ) -> EpisodeGif:
     """Record every (label, planner spec) on one evaluation seed and write the stacked GIF.
 
     seed: an explicit seed; else ``choose_seed`` over the first ``search`` evaluation seeds
-    (envs.seeds "eval"), the episodes scripts/evaluate.py runs first.
+    (envs.seeds "eval"), the episodes scripts/evaluate.py runs first; improved: indices of a
+    pretrained planner and the one fine-tuned from it, for choose_seed's first rule.
     """
     out_dir = Path(out_dir)
     with _torch_threads(1):
         instances = [make_planner(spec) for _, spec in planners]
         if seed is None:
             seed, why = choose_seed(
-                instances, family, seed_list("eval", max(search, 1)), control_steps
+                instances, family, seed_list("eval", max(search, 1)), control_steps, improved
             )
         else:
             why = "chosen by the caller"
@@ -391,6 +413,13 @@ def episode_gif(
     return EpisodeGif(
         gif, still, family, seed, why, [(e.label, outcome(e.metrics)) for e in episodes]
     )
+
+
+def _improvement(specs: Sequence[str], kinds: Mapping[str, str]) -> tuple[int, int] | None:
+    """(i, j): the first pretrained planner and the last fine-tuned one among ``specs``."""
+    pre = [i for i, s in enumerate(specs) if kinds[s] == "pretrain"]
+    ft = [i for i, s in enumerate(specs) if kinds[s] == "finetune"]
+    return (pre[0], ft[-1]) if pre and ft else None
 
 
 def run_dir(checkpoint: str) -> Path | None:
@@ -418,7 +447,7 @@ def build_report(
     gif_planners: Sequence[str] | None = None,
     gif_family: str = "oncoming",
     gif_seed: int | None = None,
-    gif_search: int = 5,
+    gif_search: int = 10,
     control_steps: int = 5,
 ) -> Path:
     """Write ``out_dir/report.md`` and its pictures; returns the report's path.
@@ -469,6 +498,7 @@ def build_report(
             gif_seed,
             gif_search,
             control_steps,
+            _improvement(ordered, kinds),
         )
         playback = "Played at twice real time."
         if len(ordered) > 1:

@@ -2,6 +2,7 @@
 
 python scripts/bench.py env --out bench.json        # env step: project vs stock observation
 python scripts/bench.py planner --out bench.json    # plan latency and throughput
+python scripts/bench.py finetune --out bench.json   # collection vs learner seconds per iteration
 python scripts/bench.py --out bench.json            # every section
 """
 
@@ -13,12 +14,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 from envs.benchmark import bench_env
-from rl_bridge.benchmark import bench_collect, bench_planner
+from rl_bridge.benchmark import bench_collect, bench_finetune, bench_planner
 
 SECTIONS: dict[str, Callable[[], dict[str, float]]] = {
     "env": bench_env,
     "planner": bench_planner,
     "collect": bench_collect,
+    "finetune": bench_finetune,
 }
 
 

@@ -41,7 +41,7 @@ def main() -> None:
     )
     parser.add_argument("--gif-seed", type=int, help="evaluation seed of the GIF (default: search)")
     parser.add_argument(
-        "--gif-search", type=int, default=5, help="evaluation seeds searched for the GIF's seed"
+        "--gif-search", type=int, default=10, help="evaluation seeds searched for the GIF's seed"
     )
     args = parser.parse_args()
     if args.gif_search < 1:

@@ -36,9 +36,10 @@ def _explore(actor: BridgeActor, obs: torch.Tensor) -> TensorDict:
         return actor(td)
 
 
-@pytest.mark.parametrize("finetune_steps", [5, 2])
-def test_recomputed_log_probs_equal_collected(finetune_steps):
-    actor = BridgeActor(_planner(), ActorConfig(finetune_steps=finetune_steps))
+@pytest.mark.parametrize(("finetune_steps", "temperature"), [(5, 1.0), (2, 1.0), (5, 0.5)])
+def test_recomputed_log_probs_equal_collected(finetune_steps, temperature):
+    cfg = ActorConfig(finetune_steps=finetune_steps, anchor_temperature=temperature)
+    actor = BridgeActor(_planner(), cfg)
     td = _explore(actor, _obs(16))
     assert td[keys.CHAIN].shape == (16, finetune_steps + 1, 21)
     assert td[keys.LOG_PROB].shape == (16, finetune_steps + 1)
@@ -59,12 +60,24 @@ def test_collected_log_probs_are_the_gaussian_densities():
     assert torch.equal(td[keys.CHAIN][:, 0], planner.anchors[td[keys.ANCHOR]])
 
 
+def test_anchor_temperature_scales_the_logits():
+    planner = _planner()
+    actor = BridgeActor(planner, ActorConfig(finetune_steps=None, anchor_temperature=0.25))
+    td = _explore(actor, _obs(4))
+    logits = planner.anchor_logits(planner.encode(td[keys.OBSERVATION])) / 0.25
+    expected = torch.distributions.Categorical(logits=logits).log_prob(td[keys.ANCHOR])
+    torch.testing.assert_close(td[keys.LOG_PROB][:, 0], expected)
+    _, entropy = actor.evaluate(td[keys.OBSERVATION], td[keys.ANCHOR], td[keys.CHAIN])
+    torch.testing.assert_close(entropy, torch.distributions.Categorical(logits=logits).entropy())
+
+
 def test_deterministic_actor_is_the_pretrained_planner():
     planner = _planner(n_steps=6)
     obs = _obs(8)
     for actor in (
         BridgeActor(planner, ActorConfig(finetune_steps=6)),
         BridgeActor(planner, ActorConfig(finetune_steps=3)),  # frozen copy == planner here
+        BridgeActor(planner, ActorConfig(finetune_steps=6, anchor_temperature=0.3)),  # argmax
     ):
         td = actor(TensorDict({keys.OBSERVATION: obs}, [8]))  # no exploration context
         assert torch.equal(td[keys.ACTION], planner.plan(obs))

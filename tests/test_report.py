@@ -14,7 +14,7 @@ import pytest
 from PIL import Image
 from torch.utils.tensorboard import SummaryWriter
 
-from envs.baselines import eager_planner
+from envs.baselines import eager_planner, expert_planner
 from envs.metrics import EpisodeMetrics
 from envs.seeds import seeds
 from envs.wrappers import PLAN_COLOR, draw_path, make_plan_env
@@ -24,6 +24,7 @@ from rl_bridge.report import (
     LABEL_HEIGHT,
     RecordedEpisode,
     build_report,
+    choose_seed,
     compose_frames,
     episode_gif,
     gif_times,
@@ -133,6 +134,43 @@ def test_episode_gif_of_two_planners_on_a_seed_where_they_differ(tmp_path):
 def test_episode_gif_falls_back_to_the_first_seed(tmp_path):
     g = episode_gif([("eager", "eager"), ("eager", "eager")], tmp_path, "oncoming", search=2)
     assert g.seed == SEED and "agree" in g.why
+
+
+class _Scripted:
+    """A planner that drives its n-th episode with the n-th of the given planners."""
+
+    def __init__(self, *planners) -> None:
+        self.planners, self.episode = planners, -1
+
+    def reset(self) -> None:
+        self.episode += 1
+        self.planners[self.episode].reset()
+
+    def __call__(self, obs, env):
+        return self.planners[self.episode](obs, env)
+
+
+def _pretrained_finetuned_reference():
+    """Seed 0: both learned planners fail (the reference succeeds); seed 1: only the second."""
+    eager, expert = eager_planner(), expert_planner()
+    return [_Scripted(eager, eager), _Scripted(eager, expert), expert_planner()]
+
+
+def test_featured_seed_is_where_the_pretrained_fails_and_the_finetuned_succeeds():
+    first_two = seeds("eval", 2)
+    seed, why = choose_seed(
+        _pretrained_finetuned_reference(), "oncoming", first_two, 5, improved=(0, 1)
+    )
+    assert seed == first_two[1] and "pretrained planner fails and the fine-tuned succeeds" in why
+    seed, why = choose_seed(_pretrained_finetuned_reference(), "oncoming", first_two, 5)
+    assert seed == first_two[0] and "differ" in why
+
+
+def test_featured_seed_falls_back_to_differing_outcomes():
+    first_two = seeds("eval", 2)
+    planners = [expert_planner(), eager_planner()]  # the "fine-tuned" one never succeeds
+    seed, why = choose_seed(planners, "oncoming", first_two, 5, improved=(0, 1))
+    assert seed == first_two[0] and "differ" in why and "on none of them" in why
 
 
 def _write_events(run: Path, scalars: dict[str, list[float]]) -> None:

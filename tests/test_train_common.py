@@ -40,3 +40,12 @@ def test_seed_everything_repeats_draws():
     a = torch.rand(2)
     seed_everything(7)
     assert torch.equal(a, torch.rand(2))
+
+
+def test_groups_are_clipped_each_on_its_own():
+    guard = NonFiniteGuard(patience=3)
+    big, small = _grads(100.0), _grads(0.1)
+    assert guard.check_groups(torch.tensor(1.0), [big, small], max_norm=1.0)
+    assert big[0].grad.norm() == pytest.approx(1.0, rel=1e-5)
+    assert small[0].grad.norm() == pytest.approx(0.1 * 3**0.5, rel=1e-5), "left unscaled"
+    assert guard.last_grad_norms == pytest.approx([100.0 * 3**0.5, 0.1 * 3**0.5], rel=1e-5)

@@ -47,7 +47,9 @@ class AnchorClassifier(nn.Module):
 
     def forward(self, scene: Scene, anchors: Tensor) -> Tensor:
         """scene of B, anchors (K, D) -> logits (B, K)."""
-        h = self.embed(anchors).expand(scene.tokens.shape[0], -1, -1)
+        # (1, K, d): the queries are the same for every scene, so the first block projects them
+        # once and broadcasts over the batch at its first residual sum.
+        h = self.embed(anchors).unsqueeze(0)
         for block in self.blocks:
             h = block(h, scene)
         return self.score(self.norm(h)).squeeze(-1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import random
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -43,9 +43,23 @@ class NonFiniteGuard:
         self, loss: torch.Tensor, params: Iterable[torch.nn.Parameter], max_norm: float
     ) -> bool:
         """Clip to `max_norm`; False, with a warning, if the loss or gradients are not finite."""
-        params = [p for p in params if p.grad is not None]
-        grad_norm = torch.nn.utils.clip_grad_norm_(params, max_norm) if params else torch.zeros(())
-        self.last_grad_norm = float(grad_norm)
+        return self.check_groups(loss, [params], max_norm)
+
+    def check_groups(
+        self,
+        loss: torch.Tensor,
+        groups: Sequence[Iterable[torch.nn.Parameter]],
+        max_norm: float,
+    ) -> bool:
+        """`check` with each group (one network) clipped to `max_norm` on its own, so one
+        network's large gradient does not shrink another's; `last_grad_norms` holds each norm."""
+        norms = []
+        for params in groups:
+            params = [p for p in params if p.grad is not None]
+            norm = torch.nn.utils.clip_grad_norm_(params, max_norm) if params else torch.zeros(())
+            norms.append(float(norm))
+        self.last_grad_norms = norms
+        self.last_grad_norm = math.sqrt(sum(n * n for n in norms))
         if torch.isfinite(loss) and math.isfinite(self.last_grad_norm):
             self.in_a_row = 0
             return True

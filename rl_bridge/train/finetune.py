@@ -5,8 +5,9 @@ actor (the pretrained planner, a frozen copy for the steps not fine-tuned) -> cr
 its encoder initialised from the planner's) -> loss (per-decision clipped PPO + IL regulariser)
 -> collector (torchrl MultiSyncCollector, synchronous) -> GAE at the planning step -> PPO epochs
 over minibatches drawn without replacement. The first iterations train only the critic.
-Evaluation is deterministic, on evaluation seeds, and loads the checkpoint just written, so what
-training reports is what ``scripts/evaluate.py --checkpoint`` measures.
+Evaluation is deterministic, on validation seeds (disjoint from evaluate.py's evaluation seeds,
+so choosing best.pt does not bias the final evaluation), and loads the checkpoint just written,
+so it measures the same weights and procedure as ``scripts/evaluate.py --checkpoint``.
 """
 
 from __future__ import annotations
@@ -45,11 +46,14 @@ from rl_bridge.data import DemoDataset
 from rl_bridge.errors import CheckpointError, ConfigError, UserError
 from rl_bridge.evaluate import CheckpointPlanner, planner_from_state
 from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
-from rl_bridge.policy import PlannerConfig
+from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
 
 CHECKPOINT_KIND = "finetune"
+# Training-time evaluations choose best.pt, so they run on seeds of their own: the "eval" seeds of
+# scripts/evaluate.py then measure the chosen checkpoint on episodes that played no part in it.
+VALIDATION_SEEDS = "validation"
 
 
 class CollectorError(UserError):
@@ -75,10 +79,13 @@ class CollectorConfig:
 
 @dataclass
 class OptimConfig:
-    lr_actor: float = param(3e-5, "AdamW learning rate of the planner", gt=0)
+    lr_actor: float = param(3e-5, "AdamW learning rate of the scene encoder and denoiser", gt=0)
+    lr_classifier: float | None = param(
+        None, "AdamW learning rate of the anchor classifier (null: lr_actor)", gt=0
+    )
     lr_critic: float = param(1e-3, "AdamW learning rate of the critic", gt=0)
-    epochs: int = param(4, "PPO epochs per collected batch", ge=1)
-    minibatch: int = param(128, "planning steps per PPO minibatch", ge=1)
+    epochs: int = param(2, "PPO epochs per collected batch", ge=1)
+    minibatch: int = param(64, "planning steps per PPO minibatch", ge=1)
     gamma: float = param(0.99, "discount per planning step (0.5 s)", gt=0, le=1)
     lmbda: float = param(0.95, "GAE lambda", ge=0, le=1)
     reward_scale: float = param(0.1, "multiplies rewards before GAE", gt=0)
@@ -87,15 +94,18 @@ class OptimConfig:
     target_kl: float | None = param(
         None, "stop an iteration's PPO epochs once the anchor's approx KL passes this", gt=0
     )
-    demo_batch: int = param(64, "demonstration frames per minibatch for the IL term", ge=1)
+    demo_batch: int = param(32, "demonstration frames per minibatch for the IL term", ge=1)
     nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
 
 
 @dataclass
 class EvalConfig:
-    every: int = param(10, "PPO iterations between evaluations (and at the end)", ge=1)
-    episodes: int = param(30, "evaluation episodes per family", ge=1)
-    families: list[str] = param(list(FAMILIES), "families evaluated during training")
+    every: int = param(20, "PPO iterations between evaluations (and at the end)", ge=1)
+    episodes: int = param(50, "evaluation episodes per family", ge=1)
+    families: list[str] = param(
+        ["oncoming", "clear", "parked"],
+        "families evaluated during training (the held-out oncoming-hard is left to evaluate.py)",
+    )
     workers: int = param(2, "evaluation worker processes", ge=1)
 
 
@@ -105,7 +115,12 @@ class FinetuneConfig:
     data: str | None = param(None, "demonstrations for the IL term (default: init's dataset)")
     out: str = param("runs/finetune", "run directory")
     seed: int = param(0, "seed of the run; worker w uses seed + w")
-    threads: int = param(1, "torch threads of the learner process", ge=1)
+    threads: int = param(
+        2,
+        "torch threads of the learner process: its update runs while the collector workers "
+        "wait, so 2 uses both cores of a 2-core CPU; set 1 when another job shares the CPU",
+        ge=1,
+    )
     actor: ActorConfig = field(default_factory=ActorConfig)
     loss: PPOLossConfig = field(default_factory=PPOLossConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
@@ -168,6 +183,19 @@ def selection_score(results: dict[str, dict[str, float]], train_families: list[s
     return sum(picked) / len(picked)
 
 
+def _actor_optimizer(planner: BridgePlanner, cfg: OptimConfig) -> torch.optim.AdamW:
+    """Two parameter groups: the anchor classifier makes the choice that waiting hinges on (a
+    slow anchor or an overtaking one), so it may move faster than the bridge's denoiser."""
+    classifier = list(planner.classifier.parameters())
+    ids = {id(p) for p in classifier}
+    rest = [p for p in planner.parameters() if id(p) not in ids]
+    groups = [
+        {"params": rest, "lr": cfg.lr_actor},
+        {"params": classifier, "lr": cfg.lr_classifier or cfg.lr_actor},
+    ]
+    return torch.optim.AdamW(groups, weight_decay=0.0)
+
+
 def _init_planner(path: str) -> tuple[PlannerConfig, dict, str | None]:
     ckpt = load_checkpoint(path, kind="pretrain")
     try:
@@ -227,6 +255,7 @@ def _log_batch(logger: TensorboardLogger, batch: TensorDictBase, step: int) -> N
 
 def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     """Run (or resume) PPO fine-tuning; returns the path of the best checkpoint."""
+    start = time.monotonic()
     check_config(cfg)
     torch.set_num_threads(cfg.threads)
     run = Path(cfg.out)
@@ -248,10 +277,11 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         obs_shape = (planner_cfg.net.n_tokens, planner_cfg.net.n_features)
         demos = _DemoSampler(data, cfg.optim.demo_batch, obs_shape)
     loss_module = BridgePPOLoss(actor, critic, cfg.loss, demos)
-    actor_opt = torch.optim.AdamW(planner.parameters(), lr=cfg.optim.lr_actor, weight_decay=0.0)
+    actor_opt = _actor_optimizer(planner, cfg.optim)
     critic_opt = torch.optim.AdamW(critic.parameters(), lr=cfg.optim.lr_critic, weight_decay=0.0)
     gae = GAE(gamma=cfg.optim.gamma, lmbda=cfg.optim.lmbda, value_network=critic)
     counters = {"iteration": 0, "frames": 0}
+    clock = {"elapsed_s": 0.0}  # wall time of the run so far, resumes included
     best = -1.0
     if resume:
         if not last_path.exists():
@@ -263,6 +293,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         critic_opt.load_state_dict(ckpt.optimizer["critic"])
         counters.update(ckpt.counters)
         best = ckpt.extra["best_success"]
+        clock["elapsed_s"] = ckpt.extra.get("elapsed_s", 0.0)
         restore_rng(ckpt.rng)
     save_config(cfg, run)
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
@@ -283,6 +314,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 extra={
                     "planner_config": to_dict(planner_cfg),
                     "best_success": best,
+                    "elapsed_s": clock["elapsed_s"],
                     "eval": evaluation or {},
                 },
             ),
@@ -294,6 +326,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             functools.partial(CheckpointPlanner, str(last_path)),
             cfg.eval.families,
             cfg.eval.episodes,
+            seed_stage=VALIDATION_SEEDS,
             workers=cfg.eval.workers,
             control_steps=cfg.env.control_steps,
         )
@@ -304,7 +337,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         actor,
         frames_per_batch=cfg.collector.frames_per_batch,
         total_frames=max(cfg.collector.total_frames - counters["frames"], 1),
-        num_threads=1,
+        num_threads=cfg.threads,  # torchrl sets this process's threads to it; workers get 1
     )
     buffer = ReplayBuffer(
         storage=LazyTensorStorage(cfg.collector.frames_per_batch),
@@ -315,6 +348,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     n_iters = -(-cfg.collector.total_frames // cfg.collector.frames_per_batch)
     bar = tqdm(total=n_iters, initial=counters["iteration"], desc="finetune", unit="iter")
     tick = time.monotonic()
+    elapsed0 = clock["elapsed_s"]
     try:
         for batch in _batches(collector):
             counters["iteration"] += 1
@@ -329,10 +363,12 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 gae(batch)
             flat = batch.reshape(-1)
             warmup = it <= cfg.optim.critic_warmup
+            learn_tick = time.monotonic()
             stats = _ppo_epochs(
                 flat, buffer, loss_module, actor_opt, critic_opt, guard, cfg, warmup
             )
             collector.update_policy_weights_()
+            learn_s = time.monotonic() - learn_tick
             with torch.no_grad():
                 values = critic(flat.select(keys.OBSERVATION).copy()).get(keys.VALUE)
             stats["explained_variance"] = explained_variance(
@@ -343,8 +379,12 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             logger.log_scalar(
                 "train/control_steps_per_s", batch.numel() * cfg.env.control_steps / collect_s, step
             )
+            logger.log_scalar("time/collect_s", collect_s, step)
+            logger.log_scalar("time/learn_s", learn_s, step)
             if it % cfg.eval.every == 0 or counters["frames"] >= cfg.collector.total_frames:
+                eval_tick = time.monotonic()
                 results = evaluate_now()
+                logger.log_scalar("time/eval_s", time.monotonic() - eval_tick, step)
                 score = selection_score(results, cfg.env.families)
                 for fam, r in results.items():
                     for metric in ("success_rate", "driving_score", "collision_rate"):
@@ -357,6 +397,8 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                     f"iter {it} frames {step}: eval success "
                     + ", ".join(f"{f} {r['success_rate']:.2f}" for f, r in results.items())
                 )
+            clock["elapsed_s"] = elapsed0 + time.monotonic() - start
+            logger.log_scalar("time/elapsed_s", clock["elapsed_s"], step)
             checkpoint(last_path)
             bar.update(1)
             bar.set_postfix(
@@ -408,16 +450,19 @@ def _ppo_epochs(
             actor_opt.zero_grad(set_to_none=True)
             critic_opt.zero_grad(set_to_none=True)
             (critic_loss if warmup else critic_loss + actor_loss).backward()
-            params = list(loss_module.critic.parameters())
+            groups = [loss_module.critic.parameters()]
             if not warmup:
-                params += list(loss_module.actor.planner.parameters())
-            if guard.check(critic_loss + actor_loss.detach(), params, cfg.optim.grad_clip):
+                groups.append(loss_module.actor.planner.parameters())
+            if guard.check_groups(critic_loss + actor_loss.detach(), groups, cfg.optim.grad_clip):
                 critic_opt.step()
                 if not warmup:
                     actor_opt.step()
             for k, v in out.items():
                 sums[k] = sums.get(k, 0) + v.detach()
-            sums["grad_norm"] = sums.get("grad_norm", 0) + torch.tensor(guard.last_grad_norm)
+            norms = guard.last_grad_norms
+            sums["grad_norm_critic"] = sums.get("grad_norm_critic", 0) + torch.tensor(norms[0])
+            if not warmup:
+                sums["grad_norm_actor"] = sums.get("grad_norm_actor", 0) + torch.tensor(norms[1])
             count += 1
             target = cfg.optim.target_kl
             if not warmup and target is not None and float(out["approx_kl"][0]) > target:
