@@ -1,21 +1,25 @@
-# The main job, small enough for a laptop CPU (about 8 minutes on 2 cores): expert demos,
-# imitation pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on
-# every family. Everything lands in `out`; running the command again resumes.
+# The main job on a laptop CPU (about 15 minutes on 2 cores): expert demos, imitation
+# pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on every family.
+# The fine-tuning recipe is the default one (rl_bridge/train/finetune.py), on half its plans; the
+# pretraining is shorter than the default run's (15 epochs, two warm-restart cycles). Everything
+# lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:
   families: [clear, parked]
-  episodes: 150
+  episodes: 400
 pretrain:
-  threads: 1
+  threads: 2          # each stage runs alone here, so it may use both cores
   optim:
-    epochs: 10
-    t0: 10
+    epochs: 15
+    t0: 5
+    t_mult: 2
 finetune:
+  threads: 2
   collector:
     frames_per_batch: 640
-    total_frames: 25600
+    total_frames: 64000
   eval:
     every: 20
-    episodes: 20
+    episodes: 50
 eval:
   episodes: 50

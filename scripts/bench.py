@@ -3,12 +3,14 @@
 python scripts/bench.py env --out bench.json        # env step: project vs stock observation
 python scripts/bench.py planner --out bench.json    # plan latency and throughput
 python scripts/bench.py finetune --out bench.json   # collection vs learner seconds per iteration
+python scripts/bench.py finetune --finetune-config my.yaml --out bench.json  # another recipe
 python scripts/bench.py --out bench.json            # every section
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -30,10 +32,16 @@ def main() -> None:
         "sections", nargs="*", help=f"sections to run, of {', '.join(SECTIONS)} (default: all)"
     )
     parser.add_argument("--out", default="bench.json", help="JSON file to write or update")
+    parser.add_argument(
+        "--finetune-config",
+        default="configs/finetune.yaml",
+        help="fine-tuning config whose PPO iteration the finetune section times",
+    )
     args = parser.parse_args()
     unknown = sorted(set(args.sections) - set(SECTIONS))
     if unknown:
         parser.error(f"unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}")
+    SECTIONS["finetune"] = functools.partial(bench_finetune, args.finetune_config)
     out = Path(args.out)
     results = json.loads(out.read_text()) if out.is_file() else {}
     for name in args.sections or list(SECTIONS):

@@ -144,7 +144,6 @@ class _Scripted:
 
     def reset(self) -> None:
         self.episode += 1
-        self.planners[self.episode].reset()
 
     def __call__(self, obs, env):
         return self.planners[self.episode](obs, env)

@@ -1,6 +1,7 @@
 # A fine-tuning run of a few seconds: two tiny PPO iterations and one evaluation episode each.
 init: runs/tiny/pretrain/checkpoints/best.pt
 out: runs/tiny/finetune
+threads: 1
 collector:
   workers: 2
   frames_per_batch: 32

@@ -19,6 +19,7 @@ pretrain:
     epochs: 3
     t0: 2
 finetune:
+  threads: 1
   actor:
     finetune_steps: 2
   env:
