@@ -16,14 +16,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
 from torchrl.collectors import MultiSyncCollector
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from rl_bridge.actor import ActorConfig, BridgeActor
 from rl_bridge.checkpoint import Checkpoint, save_checkpoint
 from rl_bridge.config import load_config, to_dict
-from rl_bridge.data import write_dataset
+from rl_bridge.data import frames_from, write_dataset
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.report import read_scalars
 from rl_bridge.train.finetune import FinetuneConfig, TrainEnvConfig, finetune, make_env
@@ -97,18 +96,7 @@ def _synthetic_demos(directory: Path, n: int = 2_048, seed: int = 0) -> None:
     xs = 5.0 * torch.arange(1, 11).float()
     path = torch.stack([xs.expand(n, -1), torch.zeros(n, 10)], dim=-1).reshape(n, 20)
     speed = 15.0 + 3.0 * torch.randn(n, 1, generator=gen)
-    frames = TensorDict(
-        {
-            "observation": obs,
-            "expert_plan": torch.cat([path, speed], -1),
-            "temporal": torch.zeros(n, 10, 2),
-            "episode": torch.arange(n) // 32,
-            "step": torch.arange(n) % 32,
-            "seed": torch.arange(n) // 32,
-            "family": torch.zeros(n, dtype=torch.long),
-        },
-        batch_size=[n],
-    )
+    frames = frames_from(obs, torch.cat([path, speed], -1), episode_length=32)
     write_dataset(directory, frames, {"synthetic": True})
 
 
@@ -154,7 +142,6 @@ def bench_finetune(
         "collect_s_per_iter": statistics.median(collect_s.tolist()),
         "learn_s_per_iter": statistics.median(learn_s.tolist()),
         "plans_per_iter": frames,
-        "learn_over_collect": statistics.median((learn_s / collect_s).tolist()),
     }
 
 

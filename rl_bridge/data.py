@@ -72,6 +72,26 @@ def filter_frames(
     return changed | lucky, stats
 
 
+def frames_from(obs: torch.Tensor, expert_plan: torch.Tensor, episode_length: int) -> TensorDict:
+    """Frames of the dataset layout from observations (N, V, F) and plans (N, P), cut into
+    episodes of ``episode_length`` frames (episode i has seed i, family 0, no temporal plan):
+    how the benchmarks and tests build demonstrations without running the expert."""
+    n = obs.shape[0]
+    index = torch.arange(n)
+    return TensorDict(
+        {
+            "observation": obs,
+            "expert_plan": expert_plan,
+            "temporal": torch.zeros(n, 10, 2),
+            "episode": index // episode_length,
+            "step": index % episode_length,
+            "seed": index // episode_length,
+            "family": torch.zeros(n, dtype=torch.long),
+        },
+        batch_size=[n],
+    )
+
+
 def write_dataset(directory: str | Path, frames: TensorDict, meta: dict[str, Any]) -> Path:
     """Memory-map the frames and write meta.json (with counts and the format version)."""
     directory = Path(directory)

@@ -281,7 +281,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     critic_opt = torch.optim.AdamW(critic.parameters(), lr=cfg.optim.lr_critic, weight_decay=0.0)
     gae = GAE(gamma=cfg.optim.gamma, lmbda=cfg.optim.lmbda, value_network=critic)
     counters = {"iteration": 0, "frames": 0}
-    clock = {"elapsed_s": 0.0}  # wall time of the run so far, resumes included
+    elapsed_before = 0.0  # wall time of the earlier sessions of a resumed run
     best = -1.0
     if resume:
         if not last_path.exists():
@@ -293,10 +293,13 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         critic_opt.load_state_dict(ckpt.optimizer["critic"])
         counters.update(ckpt.counters)
         best = ckpt.extra["best_success"]
-        clock["elapsed_s"] = ckpt.extra.get("elapsed_s", 0.0)
+        elapsed_before = ckpt.extra.get("elapsed_s", 0.0)
         restore_rng(ckpt.rng)
     save_config(cfg, run)
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
+
+    def elapsed_s() -> float:
+        return elapsed_before + time.monotonic() - start
 
     def checkpoint(path: Path, evaluation: dict | None = None) -> None:
         model = {"planner": planner.state_dict(), "critic": critic.module.state_dict()}
@@ -314,7 +317,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 extra={
                     "planner_config": to_dict(planner_cfg),
                     "best_success": best,
-                    "elapsed_s": clock["elapsed_s"],
+                    "elapsed_s": elapsed_s(),
                     "eval": evaluation or {},
                 },
             ),
@@ -348,7 +351,6 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     n_iters = -(-cfg.collector.total_frames // cfg.collector.frames_per_batch)
     bar = tqdm(total=n_iters, initial=counters["iteration"], desc="finetune", unit="iter")
     tick = time.monotonic()
-    elapsed0 = clock["elapsed_s"]
     try:
         for batch in _batches(collector):
             counters["iteration"] += 1
@@ -397,8 +399,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                     f"iter {it} frames {step}: eval success "
                     + ", ".join(f"{f} {r['success_rate']:.2f}" for f, r in results.items())
                 )
-            clock["elapsed_s"] = elapsed0 + time.monotonic() - start
-            logger.log_scalar("time/elapsed_s", clock["elapsed_s"], step)
+            logger.log_scalar("time/elapsed_s", elapsed_s(), step)
             checkpoint(last_path)
             bar.update(1)
             bar.set_postfix(
