@@ -121,6 +121,55 @@ def _record_episode(task: tuple[str, int, int, PerturbConfig]) -> dict[str, np.n
     }
 
 
+class FrameBuilder:
+    """Episodes -> dataset frames: the frame filter applied to each, ids attached, then stacked.
+
+    Shared by the demonstrations and the expert-relabelled rollouts of data aggregation, so both
+    datasets keep frames by the same rule.
+    """
+
+    def __init__(self, cfg: FilterConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.rng = rng
+        self.parts: dict[str, list[torch.Tensor]] = {k: [] for k in FRAME_KEYS}
+        self.stats = FilterStats(0, 0, 0)
+        self.episodes = 0
+
+    def add(self, episode: dict[str, np.ndarray], family: str, seed: int) -> None:
+        """episode: observation (T, V, F), expert_plan (T, P), temporal (T, M, 2) arrays."""
+        n = len(episode["expert_plan"])
+        if self.cfg.enabled:
+            keep, stats = filter_frames(
+                episode["expert_plan"],
+                self.rng,
+                self.cfg.speed_tol,
+                self.cfg.angle_tol_deg,
+                self.cfg.keep_fraction,
+            )
+        else:
+            keep, stats = np.ones(n, dtype=bool), FilterStats(n, n, 0)
+        self.stats = FilterStats(
+            self.stats.frames + stats.frames,
+            self.stats.kept_changed + stats.kept_changed,
+            self.stats.kept_random + stats.kept_random,
+        )
+        for key in ("observation", "expert_plan", "temporal"):
+            self.parts[key].append(torch.from_numpy(episode[key][keep]))
+        kept = int(keep.sum())
+        self.parts["episode"].append(torch.full((kept,), self.episodes))
+        self.parts["step"].append(torch.from_numpy(np.flatnonzero(keep)).long())
+        self.parts["seed"].append(torch.full((kept,), seed))
+        self.parts["family"].append(torch.full((kept,), FAMILIES.index(family)))
+        self.episodes += 1
+
+    def build(self) -> TensorDict:
+        if not self.episodes:
+            raise ValueError("no episodes were added")
+        return TensorDict(
+            {k: torch.cat(v) for k, v in self.parts.items()}, batch_size=[self.stats.kept]
+        )
+
+
 def collect_demos(cfg: CollectConfig) -> Path:
     """Run the expert, filter, write the dataset; returns its directory."""
     unknown = [f for f in cfg.families if f not in FAMILIES]
@@ -137,41 +186,17 @@ def collect_demos(cfg: CollectConfig) -> Path:
         for i, family in enumerate(cfg.families)
         for j in range(cfg.episodes)
     ]
-    rng = np.random.default_rng(cfg.seed)
-    parts: dict[str, list[torch.Tensor]] = {k: [] for k in FRAME_KEYS}
-    totals = FilterStats(0, 0, 0)
+    frames = FrameBuilder(cfg.filter, np.random.default_rng(cfg.seed))
     successes = dict.fromkeys(cfg.families, 0)
     with mp.get_context("spawn").Pool(cfg.workers) as pool:
         episodes = pool.imap(_record_episode, tasks, chunksize=4)
-        for episode_id, (task, ep) in enumerate(
-            tqdm(zip(tasks, episodes, strict=True), total=len(tasks), desc="demos", unit="ep")
+        for task, ep in tqdm(
+            zip(tasks, episodes, strict=True), total=len(tasks), desc="demos", unit="ep"
         ):
             family, seed = task[:2]
             successes[family] += ep["success"]
-            n = len(ep["expert_plan"])
-            if cfg.filter.enabled:
-                keep, stats = filter_frames(
-                    ep["expert_plan"],
-                    rng,
-                    cfg.filter.speed_tol,
-                    cfg.filter.angle_tol_deg,
-                    cfg.filter.keep_fraction,
-                )
-            else:
-                keep, stats = np.ones(n, dtype=bool), FilterStats(n, n, 0)
-            totals = FilterStats(
-                totals.frames + stats.frames,
-                totals.kept_changed + stats.kept_changed,
-                totals.kept_random + stats.kept_random,
-            )
-            for key in ("observation", "expert_plan", "temporal"):
-                parts[key].append(torch.from_numpy(ep[key][keep]))
-            kept = int(keep.sum())
-            parts["episode"].append(torch.full((kept,), episode_id))
-            parts["step"].append(torch.from_numpy(np.flatnonzero(keep)).long())
-            parts["seed"].append(torch.full((kept,), seed))
-            parts["family"].append(torch.full((kept,), FAMILIES.index(family)))
-    frames = TensorDict({k: torch.cat(v) for k, v in parts.items()}, batch_size=[totals.kept])
+            frames.add(ep, family, seed)
+    totals = frames.stats
     meta = {
         "config": to_dict(cfg),
         "families": list(cfg.families),
@@ -180,7 +205,7 @@ def collect_demos(cfg: CollectConfig) -> Path:
         "filter": {**asdict(totals), "kept": totals.kept},
         "expert_success": {f: successes[f] / cfg.episodes for f in cfg.families},
     }
-    write_dataset(out, frames, meta)
+    write_dataset(out, frames.build(), meta)
     print(
         f"demos: {len(tasks)} episodes, {totals.frames} frames, kept {totals.kept} "
         f"({totals.kept_changed} changed + {totals.kept_random} random); expert success "

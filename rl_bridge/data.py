@@ -192,6 +192,18 @@ class DemoDataset:
         _check_finite(directory, frames)
         return cls(frames, meta)
 
+    @classmethod
+    def concat(cls, datasets: list[DemoDataset]) -> DemoDataset:
+        """One dataset of several (demonstrations and aggregated rollouts): episode ids are
+        renumbered so that no two sources share one, which keeps the split by episode honest."""
+        parts, offset = [], 0
+        for ds in datasets:
+            frames = ds.frames.clone()
+            frames["episode"] = frames["episode"] + offset
+            offset = int(frames["episode"].max()) + 1
+            parts.append(frames)
+        return cls(torch.cat(parts), {"sources": [ds.meta for ds in datasets]})
+
     def check_layout(self, obs_shape: tuple[int, ...], plan_dim: int) -> None:
         """Fail clearly when the data does not fit the model's observation and plan layout."""
         got_obs = tuple(self.frames["observation"].shape[1:])

@@ -1,6 +1,9 @@
-"""The whole user flow in one run directory: collect -> pretrain -> fine-tune -> evaluate.
+"""The whole user flow in one run directory: collect -> pretrain -> aggregate -> fine-tune ->
+evaluate.
 
-``out=RUN`` holds ``demos/``, ``pretrain/``, ``finetune/``, ``eval/`` and ``report/``. Every
+``out=RUN`` holds ``demos/``, ``pretrain/``, ``dagger/`` (when ``dagger.rounds`` > 0),
+``finetune/``, ``eval/`` and ``report/``; the "pretrained" planner that fine-tuning starts from and
+the report compares against is the aggregated one when there are rounds. Every
 stage's paths are derived from ``out``; a stage whose output is complete is skipped and an
 interrupted training stage resumes, so re-running the same command continues where it stopped.
 """
@@ -20,6 +23,7 @@ from envs.rollout import evaluate
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.collect import CollectConfig, collect_demos
 from rl_bridge.config import param, save_config
+from rl_bridge.dagger import DaggerConfig, dagger, final_checkpoint
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner
 from rl_bridge.report import build_report, load_result
@@ -39,22 +43,27 @@ class PipelineConfig:
     out: str = param("runs/quickstart", "run directory of the whole pipeline")
     collect: CollectConfig = field(default_factory=CollectConfig)
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+    dagger: DaggerConfig = field(default_factory=DaggerConfig)
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     eval: PipelineEvalConfig = field(default_factory=PipelineEvalConfig)
 
 
-def stage_configs(cfg: PipelineConfig) -> tuple[CollectConfig, PretrainConfig, FinetuneConfig]:
+def stage_configs(
+    cfg: PipelineConfig,
+) -> tuple[CollectConfig, PretrainConfig, DaggerConfig, FinetuneConfig]:
     """Each stage's config with its paths under ``cfg.out`` (the stages' own paths are ignored)."""
     run = Path(cfg.out)
     collect = replace(cfg.collect, out=str(run / "demos"))
     pre = replace(cfg.pretrain, data=collect.out, out=str(run / "pretrain"))
-    ft = replace(
-        cfg.finetune,
-        init=str(run / "pretrain" / "checkpoints" / "best.pt"),
+    agg = replace(
+        cfg.dagger,
         data=collect.out,
-        out=str(run / "finetune"),
+        init=str(Path(pre.out) / "checkpoints" / "best.pt"),
+        out=str(run / "dagger"),
     )
-    return collect, pre, ft
+    imitation = final_checkpoint(agg.out) if agg.rounds else Path(agg.init)
+    ft = replace(cfg.finetune, init=str(imitation), data=collect.out, out=str(run / "finetune"))
+    return collect, pre, agg, ft
 
 
 def _evaluate(name: str, spec: str, factory, cfg: PipelineEvalConfig, out: Path) -> dict:
@@ -79,7 +88,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
         )
     run = Path(cfg.out)
     save_config(cfg, run)
-    collect_cfg, pre_cfg, ft_cfg = stage_configs(cfg)
+    collect_cfg, pre_cfg, agg_cfg, ft_cfg = stage_configs(cfg)
     timings: dict[str, float] = {}
 
     def stage(name: str) -> float:
@@ -97,6 +106,12 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     if not _finished(pre_last, "epoch", pre_cfg.optim.epochs):
         pretrain(pre_cfg, resume=pre_last.exists())
     timings["pretrain"] = time.monotonic() - timings["pretrain"]
+
+    if agg_cfg.rounds:
+        stage("dagger")
+        if not final_checkpoint(agg_cfg.out).exists():
+            dagger(agg_cfg, resume=True)
+        timings["dagger"] = time.monotonic() - timings["dagger"]
 
     stage("finetune")
     ft_last = Path(ft_cfg.out) / "checkpoints" / "last.pt"

@@ -1,4 +1,5 @@
-"""The user's flow end to end on tiny configs: collect -> pretrain -> fine-tune -> evaluate."""
+"""The user's flow end to end on tiny configs: collect -> pretrain -> aggregate -> fine-tune ->
+evaluate."""
 
 from __future__ import annotations
 
@@ -47,7 +48,20 @@ def test_every_stage_leaves_its_artifacts(pipeline):
         "pretrained.json",
         "finetuned.json",
     }
-    assert (pipeline / "timings.json").is_file()
+    assert set(json.loads((pipeline / "timings.json").read_text())) == {
+        "collect",
+        "pretrain",
+        "dagger",
+        "finetune",
+        "evaluate",
+        "report",
+    }
+    rounds = json.loads((pipeline / "dagger" / "rounds.json").read_text())
+    assert [r["round"] for r in rounds] == [0]
+    aggregated = pipeline / "dagger" / "checkpoints" / "best.pt"
+    assert json.loads((pipeline / "eval" / "pretrained.json").read_text())["planner"] == str(
+        aggregated
+    )
     for stage in ("pretrain", "finetune"):
         run = pipeline / stage
         assert (run / "config.yaml").is_file()

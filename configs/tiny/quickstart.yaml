@@ -18,6 +18,13 @@ pretrain:
     batch_size: 64
     epochs: 3
     t0: 2
+dagger:
+  rounds: 1
+  episodes: 2
+  threads: 1
+  train:
+    epochs: 1
+    batch_size: 64
 finetune:
   threads: 1
   actor:

@@ -33,6 +33,7 @@ from rl_bridge.checkpoint import (
 from rl_bridge.config import param, save_config, to_dict
 from rl_bridge.data import DemoDataset, minibatches
 from rl_bridge.errors import CheckpointError, ConfigError
+from rl_bridge.evaluate import planner_from_state
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
@@ -55,6 +56,10 @@ class PretrainOptimConfig:
 @dataclass
 class PretrainConfig:
     data: str = param("runs/demos", "demonstration dataset directory (collect_demos.py out=)")
+    aggregate: list[str] = param([], "more datasets trained on with data (aggregation rounds)")
+    init: str | None = param(
+        None, "warm start from this pretraining checkpoint: its anchors, normalisation, weights"
+    )
     out: str = param("runs/pretrain", "run directory")
     seed: int = param(0, "seed of the split, anchors, initialisation and batches")
     val_fraction: float = param(0.1, "share of episodes held out for validation", gt=0, lt=1)
@@ -66,6 +71,8 @@ class PretrainConfig:
 
 
 def _build(cfg: PretrainConfig, train: TensorDict) -> BridgePlanner:
+    if cfg.init is not None:
+        return _warm_start(cfg)
     normalizer = Normalizer.fit(train["expert_plan"])
     k = cfg.planner.n_anchors
     if train.batch_size[0] < k:
@@ -75,6 +82,17 @@ def _build(cfg: PretrainConfig, train: TensorDict) -> BridgePlanner:
         )
     anchors = fit_anchors(normalizer.normalize(train["expert_plan"]), k, cfg.seed)
     return BridgePlanner(cfg.planner, anchors, normalizer)
+
+
+def _warm_start(cfg: PretrainConfig) -> BridgePlanner:
+    """The planner of ``cfg.init``; anchors and normalisation stay those it was trained with."""
+    ckpt = load_checkpoint(cfg.init, kind=CHECKPOINT_KIND)
+    if ckpt.config.get("planner") != to_dict(cfg.planner):
+        raise ConfigError(
+            f"config key 'planner' differs from the planner of init={cfg.init}; a warm start "
+            "keeps the checkpoint's planner config (anchors, plan layout, network sizes)"
+        )
+    return planner_from_state(cfg.planner, ckpt.model, cfg.init)
 
 
 @torch.no_grad()
@@ -138,6 +156,8 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
         raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
     seed_everything(cfg.seed)
     dataset = DemoDataset.load(cfg.data)
+    if cfg.aggregate:
+        dataset = DemoDataset.concat([dataset, *map(DemoDataset.load, cfg.aggregate)])
     dataset.check_layout((cfg.planner.net.n_tokens, cfg.planner.net.n_features), PLAN_DIM)
     train, val = dataset.split(cfg.val_fraction, cfg.seed)
     planner = _build(cfg, train)

@@ -1,0 +1,245 @@
+"""Data aggregation (DAgger): the expert relabels the states the imitation planner itself visits.
+
+Imitation sees the expert's states only; a planner that drifts from them (overtakes a moment
+late, speeds up behind a lead) meets states no demonstration covers, and its errors compound.
+Each round rolls the current planner out on the demonstrated families, asks the privileged
+expert at every visited state what it would plan (the expert runs alongside, deciding on the
+planner's states), keeps those frames by the demonstrations' filter, and fine-tunes the planner
+on demonstrations plus every round so far (a warm start: anchors and normalisation unchanged).
+
+A run directory holds ``round_<r>/demos`` (a dataset), ``round_<r>/pretrain`` (a pretraining
+run) per round, ``rounds.json`` (per round: the planner's success on its own rollouts, frames)
+and, once the last round is trained, ``checkpoints/best.pt`` (the aggregated planner). Every
+round's dataset and training are resumable stages, so re-running continues where it stopped.
+Seeds come from the demo range, after the demonstrations' own; families must be among those the
+demonstrations come from, so `oncoming` never enters imitation.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import multiprocessing as mp
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from envs import FAMILIES
+from envs.expert import Expert
+from envs.rollout import LOCKSTEP
+from envs.seeds import SEED_RANGES
+from envs.wrappers import make_plan_env
+from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.collect import FilterConfig, FrameBuilder
+from rl_bridge.config import from_dict, param, save_config, to_dict
+from rl_bridge.data import DemoDataset, write_dataset
+from rl_bridge.errors import ConfigError
+from rl_bridge.evaluate import CheckpointPlanner
+from rl_bridge.policy import PlannerConfig
+from rl_bridge.train.pretrain import CHECKPOINT_KIND, PretrainConfig, PretrainOptimConfig, pretrain
+
+
+@dataclass
+class DaggerTrainConfig:
+    epochs: int = param(4, "epochs per round over demonstrations + all rounds so far", ge=1)
+    lr: float = param(1e-4, "AdamW learning rate, cosine-annealed to 0 within each round", gt=0)
+    batch_size: int = param(256, "frames per update", ge=1)
+
+
+@dataclass
+class DaggerConfig:
+    data: str = param("runs/demos", "the demonstrations (collect_demos.py out=)")
+    init: str = param("runs/pretrain/checkpoints/best.pt", "the pretrained planner to improve")
+    out: str = param("runs/dagger", "run directory")
+    rounds: int = param(3, "aggregation rounds (0: none, the pretrained planner is kept)", ge=0)
+    families: list[str] = param(["clear", "parked"], "families rolled out; among the demos'")
+    episodes: int = param(150, "planner episodes per family and round", ge=1)
+    seed_start: int = param(50_000, "first rollout seed (demo range, after the demos' seeds)")
+    expert_prob: float = param(
+        0.0, "share of plan steps executed by the expert instead of the planner", ge=0, le=1
+    )
+    workers: int = param(2, "rollout worker processes", ge=1)
+    threads: int = param(2, "torch CPU threads of the training", ge=1)
+    seed: int = param(0, "seed of the filter, split and batches")
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    train: DaggerTrainConfig = field(default_factory=DaggerTrainConfig)
+
+
+def round_seeds(cfg: DaggerConfig, demo_seeds: tuple[int, int], r: int) -> list[int]:
+    """Round r's seeds (one block per family); refuses seeds outside the demo range or shared
+    with the demonstrations (demo_seeds: their first and last seed)."""
+    n = cfg.episodes * len(cfg.families)
+    start = cfg.seed_start + r * n
+    stop = cfg.seed_start + cfg.rounds * n
+    demo = SEED_RANGES["demo"]
+    if cfg.seed_start < demo.start or stop > demo.stop:
+        raise ConfigError(
+            f"config key 'seed_start': rollout seeds {cfg.seed_start}..{stop - 1} leave the "
+            f"demo range {demo.start}..{demo.stop - 1}"
+        )
+    if cfg.seed_start <= demo_seeds[1] and demo_seeds[0] < stop:
+        raise ConfigError(
+            f"config key 'seed_start': rollout seeds {cfg.seed_start}..{stop - 1} overlap the "
+            f"demonstrations' seeds {demo_seeds[0]}..{demo_seeds[1]}"
+        )
+    return list(range(start, start + n))
+
+
+def _relabel(
+    checkpoint: str, tasks: list[tuple[str, int]], control_steps: int, expert_prob: float
+) -> list[dict]:
+    """Worker: the planner drives each (family, seed) episode, the expert labels every state.
+
+    Episodes run LOCKSTEP at a time so the planner plans for all of them in one call; each has
+    its own expert, so the expert's overtake-or-follow state follows the planner's episode.
+    """
+    torch.set_num_threads(1)
+    planner = CheckpointPlanner(checkpoint)
+    out = []
+    for start in range(0, len(tasks), LOCKSTEP):
+        group = tasks[start : start + LOCKSTEP]
+        envs = [make_plan_env(family, control_steps) for family, _ in group]
+        experts = [Expert() for _ in group]
+        rngs = [np.random.default_rng([seed, 2]) for _, seed in group]
+        obs = [env.reset(seed=seed)[0] for env, (_, seed) in zip(envs, group, strict=True)]
+        records = [{"observation": [], "expert_plan": [], "temporal": []} for _ in group]
+        success = [False] * len(group)
+        running = list(range(len(group)))
+        while running:
+            plans = planner.plan_batch(np.stack([obs[i] for i in running]))
+            still = []
+            for i, plan in zip(running, plans, strict=True):
+                label, temporal = experts[i].plan_with_temporal(envs[i])
+                records[i]["observation"].append(obs[i])
+                records[i]["expert_plan"].append(label)
+                records[i]["temporal"].append(temporal)
+                if rngs[i].random() < expert_prob:
+                    plan = label
+                obs[i], _, terminated, truncated, info = envs[i].step(plan)
+                if terminated or truncated:
+                    success[i] = bool(info["success"])
+                else:
+                    still.append(i)
+            running = still
+        for env in envs:
+            env.close()
+        for rec, ok in zip(records, success, strict=True):
+            out.append({k: np.stack(v).astype(np.float32) for k, v in rec.items()})
+            out[-1]["success"] = ok
+    return out
+
+
+def relabel_rollouts(
+    cfg: DaggerConfig, checkpoint: str, seeds: list[int], out: Path, control_steps: int
+) -> dict[str, float]:
+    """Roll ``checkpoint`` out on the round's seeds, write the relabelled frames as a dataset
+    at ``out``; returns the planner's success rate [%] per family on those rollouts."""
+    tasks = [
+        (family, seeds[i * cfg.episodes + j])
+        for i, family in enumerate(cfg.families)
+        for j in range(cfg.episodes)
+    ]
+    chunks = [tasks[w :: cfg.workers] for w in range(cfg.workers)]
+    work = functools.partial(
+        _relabel, checkpoint, control_steps=control_steps, expert_prob=cfg.expert_prob
+    )
+    with mp.get_context("spawn").Pool(cfg.workers) as pool:
+        parts = list(tqdm(pool.imap(work, chunks), total=len(chunks), desc="rollouts"))
+    by_task = {
+        t: ep
+        for chunk, part in zip(chunks, parts, strict=True)
+        for t, ep in zip(chunk, part, strict=True)
+    }
+    frames = FrameBuilder(cfg.filter, np.random.default_rng([cfg.seed, seeds[0]]))
+    successes = dict.fromkeys(cfg.families, 0)
+    for family, seed in tasks:
+        ep = by_task[(family, seed)]
+        successes[family] += ep["success"]
+        frames.add(ep, family, seed)
+    rates = {f: 100.0 * n / cfg.episodes for f, n in successes.items()}
+    meta = {
+        "config": to_dict(cfg),
+        "planner": checkpoint,
+        "families": list(cfg.families),
+        "family_names": list(FAMILIES),
+        "seeds": [seeds[0], seeds[-1]],
+        "filter": {**asdict(frames.stats), "kept": frames.stats.kept},
+        "planner_success": rates,
+    }
+    write_dataset(out, frames.build(), meta)
+    return rates
+
+
+def final_checkpoint(out: str | Path) -> Path:
+    """Where a finished aggregation run keeps its planner."""
+    return Path(out) / "checkpoints" / "best.pt"
+
+
+def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
+    """Run (or continue) every round; returns the aggregated planner's checkpoint."""
+    run = Path(cfg.out)
+    if (run / "config.yaml").exists() and not resume:
+        raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
+    demos = DemoDataset.load(cfg.data)
+    unknown = [f for f in cfg.families if f not in demos.meta.get("families", [])]
+    if unknown:
+        raise ConfigError(
+            f"config key 'families': {unknown} are not demonstrated in {cfg.data}; allowed: "
+            f"{', '.join(demos.meta.get('families', []))} (imitation never sees other families)"
+        )
+    init = load_checkpoint(cfg.init, kind=CHECKPOINT_KIND)
+    control_steps = demos.meta.get("config", {}).get("control_steps", 5)
+    save_config(cfg, run)
+    summary = []
+    planner = cfg.init
+    for r in range(cfg.rounds):
+        seeds = round_seeds(cfg, tuple(demos.meta["seeds"]), r)
+        data = run / f"round_{r}" / "demos"
+        if not (data / "meta.json").exists():
+            if data.exists():  # an interrupted write: a dataset is complete once meta.json is
+                shutil.rmtree(data)
+            rates = relabel_rollouts(cfg, planner, seeds, data, control_steps)
+            print(
+                f"dagger round {r}: planner success on its own rollouts "
+                + ", ".join(f"{f} {v:.1f}%" for f, v in rates.items()),
+                flush=True,
+            )
+        meta = DemoDataset.load(data).meta
+        summary.append(
+            {
+                "round": r,
+                "planner": planner,
+                "success": meta["planner_success"],
+                "frames": meta["frames"],
+            }
+        )
+        (run / "rounds.json").write_text(json.dumps(summary, indent=2) + "\n")
+        round_cfg = PretrainConfig(
+            data=cfg.data,
+            aggregate=[str(run / f"round_{i}" / "demos") for i in range(r + 1)],
+            init=planner,
+            out=str(run / f"round_{r}" / "pretrain"),
+            seed=cfg.seed,
+            threads=cfg.threads,
+            planner=from_dict(PlannerConfig, init.config["planner"]),
+            optim=PretrainOptimConfig(
+                lr=cfg.train.lr,
+                batch_size=cfg.train.batch_size,
+                epochs=cfg.train.epochs,
+                t0=cfg.train.epochs,
+                t_mult=1,
+            ),
+        )
+        last = Path(round_cfg.out) / "checkpoints" / "last.pt"
+        if not (last.exists() and load_checkpoint(last).counters["epoch"] >= cfg.train.epochs):
+            pretrain(round_cfg, resume=last.exists())
+        planner = str(Path(round_cfg.out) / "checkpoints" / "best.pt")
+    final = final_checkpoint(run)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(planner, final.with_suffix(".tmp"))
+    final.with_suffix(".tmp").replace(final)
+    return final

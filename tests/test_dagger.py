@@ -1,0 +1,121 @@
+"""Data aggregation: expert relabels of the planner's states, seeds, warm start, resuming."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from synthetic import demo_frames
+
+from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.collect import PerturbConfig, _record_episode
+from rl_bridge.config import load_config
+from rl_bridge.dagger import DaggerConfig, _relabel, dagger, round_seeds
+from rl_bridge.data import DemoDataset, write_dataset
+from rl_bridge.errors import ConfigError
+from rl_bridge.train.pretrain import PretrainConfig, pretrain
+
+TINY_PLANNER = [
+    "planner.n_anchors=6",
+    "planner.n_steps=4",
+    "planner.net.d_model=16",
+    "planner.net.heads=2",
+    "planner.net.time_features=8",
+    "planner.net.critic_hidden=8",
+]
+DEMO_META = {"families": ["clear", "parked"], "seeds": [0, 9], "config": {"control_steps": 5}}
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("demos") / "d", demo_frames(), DEMO_META)
+
+
+@pytest.fixture(scope="module")
+def planner(demos, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("pre")
+    overrides = [*TINY_PLANNER, f"data={demos}", f"out={out}", "optim.epochs=1", "threads=1"]
+    return pretrain(load_config(PretrainConfig, None, overrides))
+
+
+def _cfg(demos: Path, planner: Path, out: Path, *extra: str) -> DaggerConfig:
+    overrides = [
+        f"data={demos}",
+        f"init={planner}",
+        f"out={out}",
+        "episodes=1",
+        "workers=1",
+        "threads=1",
+        "train.epochs=1",
+        "train.batch_size=64",
+        *extra,
+    ]
+    return load_config(DaggerConfig, None, overrides)
+
+
+def test_expert_driven_rollouts_are_the_demonstrations(planner):
+    """With the expert executing every step, a relabelled rollout is the expert's own episode."""
+    rollout = _relabel(str(planner), [("clear", 3)], 5, expert_prob=1.0)[0]
+    demo = _record_episode(("clear", 3, 5, PerturbConfig(prob=0.0)))
+    for key in ("observation", "expert_plan", "temporal"):
+        np.testing.assert_array_equal(rollout[key], demo[key])
+    assert rollout["success"] == demo["success"]
+
+
+def test_planner_driven_rollouts_leave_the_expert_states(planner):
+    """The point of aggregation: the planner's states differ from the expert's episode, and the
+    labels are still the expert's plans for those states."""
+    rollout = _relabel(str(planner), [("clear", 3)], 5, expert_prob=0.0)[0]
+    demo = _record_episode(("clear", 3, 5, PerturbConfig(prob=0.0)))
+    n = min(len(rollout["observation"]), len(demo["observation"]))
+    assert not np.allclose(rollout["observation"][:n], demo["observation"][:n])
+    np.testing.assert_array_equal(rollout["observation"][0], demo["observation"][0])
+    np.testing.assert_array_equal(rollout["expert_plan"][0], demo["expert_plan"][0])
+
+
+def test_seeds_stay_in_the_demo_range_and_off_the_demonstrations(demos, planner, tmp_path):
+    cfg = _cfg(demos, planner, tmp_path, "rounds=3", "episodes=4", "seed_start=100")
+    rounds = [round_seeds(cfg, (0, 9), r) for r in range(3)]
+    assert rounds[0] == list(range(100, 108)) and rounds[2][-1] == 123
+    with pytest.raises(ConfigError, match=r"seed_start.*overlap the demonstrations"):
+        round_seeds(cfg, (0, 110), 0)
+    far = _cfg(demos, planner, tmp_path, "rounds=3", "episodes=4", "seed_start=99990")
+    with pytest.raises(ConfigError, match=r"seed_start.*leave the demo range"):
+        round_seeds(far, (0, 9), 0)
+
+
+def test_only_demonstrated_families(demos, planner, tmp_path):
+    cfg = _cfg(demos, planner, tmp_path / "run", "families=[clear,oncoming]")
+    with pytest.raises(ConfigError, match=r"'families'.*\['oncoming'\].*clear, parked"):
+        dagger(cfg)
+
+
+def test_warm_start_keeps_anchors_and_refuses_another_planner(demos, planner, tmp_path):
+    overrides = [*TINY_PLANNER, f"data={demos}", f"init={planner}", "optim.epochs=1", "threads=1"]
+    warm = pretrain(load_config(PretrainConfig, None, [*overrides, f"out={tmp_path / 'w'}"]))
+    before, after = load_checkpoint(planner).model, load_checkpoint(warm).model
+    torch.testing.assert_close(after["anchors"], before["anchors"])
+    other = [*overrides, "planner.n_anchors=7", f"out={tmp_path / 'x'}"]
+    with pytest.raises(ConfigError, match="'planner' differs"):
+        pretrain(load_config(PretrainConfig, None, other))
+
+
+def test_rounds_aggregate_and_resume(demos, planner, tmp_path):
+    out = tmp_path / "run"
+    dagger(_cfg(demos, planner, out, "rounds=1"))
+    first = out / "round_0" / "demos" / "meta.json"
+    stamp = first.stat().st_mtime_ns
+    with pytest.raises(ConfigError, match="--resume"):
+        dagger(_cfg(demos, planner, out, "rounds=2"))
+    final = dagger(_cfg(demos, planner, out, "rounds=2"), resume=True)
+    assert first.stat().st_mtime_ns == stamp  # round 0 was not rolled out again
+    cfg = load_checkpoint(out / "round_1" / "pretrain" / "checkpoints" / "last.pt").config
+    assert cfg["init"] == str(out / "round_0" / "pretrain" / "checkpoints" / "best.pt")
+    assert cfg["aggregate"] == [str(out / f"round_{r}" / "demos") for r in range(2)]
+    train_frames = sum(DemoDataset.load(p).frames.batch_size[0] for p in [demos, *cfg["aggregate"]])
+    assert train_frames > DemoDataset.load(demos).frames.batch_size[0]
+    torch.testing.assert_close(
+        load_checkpoint(final).model["anchors"], load_checkpoint(planner).model["anchors"]
+    )
