@@ -54,8 +54,8 @@ def main() -> None:
     unknown = [f for f in families if f not in FAMILIES]
     if unknown:
         raise ConfigError(f"--scenarios: unknown {unknown}; allowed: {', '.join(FAMILIES)}")
-    if args.episodes < 1 or args.workers < 1:
-        raise ConfigError("--episodes and --workers must be >= 1")
+    if args.episodes < 1 or args.workers < 1 or args.seed_offset < 0:
+        raise ConfigError("--episodes and --workers must be >= 1, --seed-offset >= 0")
     if args.checkpoint:
         load_actor(args.checkpoint)  # fail here, clearly, rather than inside a worker
         factory = functools.partial(CheckpointPlanner, args.checkpoint)
@@ -63,14 +63,26 @@ def main() -> None:
     else:
         factory, name = PLANNERS[args.policy], args.policy
     start = time.monotonic()
-    results = evaluate(factory, families, args.episodes, workers=args.workers, video_dir=args.video)
+    results = evaluate(
+        factory,
+        families,
+        args.episodes,
+        seed_offset=args.seed_offset,
+        workers=args.workers,
+        video_dir=args.video,
+    )
     wall = time.monotonic() - start
     print(f"planner: {name} ({args.episodes} episodes per family, {wall:.0f} s)")
     print(markdown_table(results))
     out = Path(args.out) if args.out else None
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
-        payload = {"planner": name, "wall_s": wall, "results": results}
+        payload = {
+            "planner": name,
+            "seed_offset": args.seed_offset,
+            "wall_s": wall,
+            "results": results,
+        }
         out.write_text(json.dumps(payload, indent=2) + "\n")
     report_dir = args.report or (out.with_name(f"{out.stem}_report") if out else None)
     if report_dir and not args.no_report:

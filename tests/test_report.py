@@ -278,6 +278,19 @@ def test_evaluate_writes_a_report_next_to_its_json(tmp_path, monkeypatch):
     assert (report.parent / f"episode_oncoming_{SEED}.gif").stat().st_size > 0
 
 
+def test_evaluate_seed_offset_picks_other_episodes(tmp_path, monkeypatch):
+    """--seed-offset k evaluates the eval seeds from the k-th on: the expert's route time differs."""
+    results = []
+    for offset in ("0", "1", "0"):
+        out = tmp_path / f"expert_{offset}.json"
+        args = ["--policy", "expert", "--scenarios", "clear", "--episodes", "1", "--workers", "1"]
+        _script(monkeypatch, "evaluate.py", *args, "--seed-offset", offset, "--out", str(out))
+        payload = json.loads(out.read_text())
+        assert payload["seed_offset"] == int(offset)
+        results.append(payload["results"]["clear"])
+    assert results[0] == results[2] and results[0] != results[1]
+
+
 def test_report_script_combines_results(tmp_path, monkeypatch):
     a = _results(tmp_path / "a.json", "expert", 100.0)
     b = _results(tmp_path / "b.json", "keep", 0.0)
