@@ -53,7 +53,7 @@ class PerturbConfig:
 class CollectConfig:
     out: str = param("runs/demos", "dataset directory to create")
     families: list[str] = param(["clear", "parked"], "families to demonstrate (in-distribution)")
-    episodes: int = param(400, "episodes per family", ge=1)
+    episodes: int = param(1200, "episodes per family", ge=1)
     seed_start: int = param(0, "first episode seed; seeds must lie in the demo range", ge=0)
     workers: int = param(2, "worker processes", ge=1)
     control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)

@@ -143,12 +143,19 @@ def relabel_rollouts(
         for i, family in enumerate(cfg.families)
         for j in range(cfg.episodes)
     ]
-    chunks = [tasks[w :: cfg.workers] for w in range(cfg.workers)]
+    # One lockstep group per job: workers load the planner once per job, the bar moves per group.
+    chunks = [tasks[i : i + LOCKSTEP] for i in range(0, len(tasks), LOCKSTEP)]
     work = functools.partial(
         _relabel, checkpoint, control_steps=control_steps, expert_prob=cfg.expert_prob
     )
-    with mp.get_context("spawn").Pool(cfg.workers) as pool:
-        parts = list(tqdm(pool.imap(work, chunks), total=len(chunks), desc="rollouts"))
+    parts = []
+    with (
+        mp.get_context("spawn").Pool(cfg.workers) as pool,
+        tqdm(total=len(tasks), desc="rollouts", unit="ep") as bar,
+    ):
+        for part in pool.imap(work, chunks):
+            parts.append(part)
+            bar.update(len(part))
     by_task = {
         t: ep
         for chunk, part in zip(chunks, parts, strict=True)

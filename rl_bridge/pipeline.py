@@ -43,7 +43,9 @@ class PipelineConfig:
     out: str = param("runs/quickstart", "run directory of the whole pipeline")
     collect: CollectConfig = field(default_factory=CollectConfig)
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
-    dagger: DaggerConfig = field(default_factory=DaggerConfig)
+    # Off unless asked for: aggregation teaches the expert's aborts, which the paper's imitation
+    # planner lacks (README, "Imitation"), so the default compares RL with offline imitation.
+    dagger: DaggerConfig = field(default_factory=lambda: DaggerConfig(rounds=0))
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     eval: PipelineEvalConfig = field(default_factory=PipelineEvalConfig)
 
@@ -109,8 +111,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
 
     if agg_cfg.rounds:
         stage("dagger")
-        if not final_checkpoint(agg_cfg.out).exists():
-            dagger(agg_cfg, resume=True)
+        dagger(agg_cfg, resume=True)  # finished rounds are skipped
         timings["dagger"] = time.monotonic() - timings["dagger"]
 
     stage("finetune")

@@ -46,9 +46,9 @@ class PretrainOptimConfig:
     lr: float = param(3e-4, "AdamW learning rate (paper: 3e-4)", gt=0)
     weight_decay: float = param(1e-2, "AdamW weight decay", ge=0)
     batch_size: int = param(256, "demonstration frames per update", ge=1)
-    epochs: int = param(30, "passes over the training frames (30 ends a warm-restart cycle)", ge=1)
-    t0: int = param(10, "epochs of the first cosine cycle (CosineAnnealingWarmRestarts T_0)", ge=1)
-    t_mult: int = param(2, "growth of each next cycle (T_mult)", ge=1)
+    epochs: int = param(14, "passes over the training frames (14: one cosine cycle)", ge=1)
+    t0: int = param(14, "epochs of the first cosine cycle (CosineAnnealingWarmRestarts T_0)", ge=1)
+    t_mult: int = param(1, "growth of each next cycle (T_mult)", ge=1)
     grad_clip: float = param(1.0, "max gradient norm", gt=0)
     nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
 
@@ -63,7 +63,9 @@ class PretrainConfig:
     out: str = param("runs/pretrain", "run directory")
     seed: int = param(0, "seed of the split, anchors, initialisation and batches")
     val_fraction: float = param(0.1, "share of episodes held out for validation", gt=0, lt=1)
-    threads: int = param(1, "torch CPU threads (1: more oversubscribes a loaded 2-core CPU)", ge=1)
+    threads: int = param(
+        2, "torch CPU threads (2 on an idle 2-core CPU; 1 when other processes share it)", ge=1
+    )
     log_every: int = param(20, "updates between TensorBoard training scalars", ge=1)
     val_batch: int = param(1024, "validation frames per forward pass", ge=1)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
