@@ -1,18 +1,21 @@
-# The main job on a laptop CPU (about 15 minutes on 2 cores): expert demos, imitation
+# The main job on a laptop CPU (under 20 minutes on 2 cores): expert demos, imitation
 # pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on every family.
 # The fine-tuning recipe is the default one (rl_bridge/train/finetune.py), on half its plans; the
-# pretraining is shorter than the default run's (15 epochs, two warm-restart cycles). Everything
-# lands in `out`; running the command again resumes.
+# demonstrations and the pretraining are shorter than the default run's (800 episodes per family,
+# 10 epochs). Data aggregation stays off, as in the default pipeline (README, "Imitation").
+# Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:
   families: [clear, parked]
-  episodes: 400
+  episodes: 800
 pretrain:
   threads: 2          # each stage runs alone here, so it may use both cores
   optim:
-    epochs: 15
-    t0: 5
-    t_mult: 2
+    epochs: 10
+    t0: 10
+    t_mult: 1
+dagger:
+  rounds: 0
 finetune:
   threads: 2
   collector:
