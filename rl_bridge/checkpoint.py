@@ -183,3 +183,9 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> Checkpoint:
         rng=payload.get("rng"),
         extra=payload.get("extra") or {},
     )
+
+
+def finished(last: str | Path, counter: str, target: int) -> bool:
+    """Whether a run's last checkpoint already reached its target (so the stage is done)."""
+    last = Path(last)
+    return last.exists() and load_checkpoint(last).counters.get(counter, 0) >= target

@@ -33,7 +33,7 @@ from envs.expert import Expert
 from envs.rollout import LOCKSTEP
 from envs.seeds import SEED_RANGES
 from envs.wrappers import make_plan_env
-from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.checkpoint import finished, load_checkpoint
 from rl_bridge.collect import FilterConfig, FrameBuilder
 from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset, write_dataset
@@ -215,7 +215,7 @@ def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
                 + ", ".join(f"{f} {v:.1f}%" for f, v in rates.items()),
                 flush=True,
             )
-        meta = DemoDataset.load(data).meta
+        meta = json.loads((data / "meta.json").read_text())
         summary.append(
             {
                 "round": r,
@@ -242,7 +242,7 @@ def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
             ),
         )
         last = Path(round_cfg.out) / "checkpoints" / "last.pt"
-        if not (last.exists() and load_checkpoint(last).counters["epoch"] >= cfg.train.epochs):
+        if not finished(last, "epoch", cfg.train.epochs):
             pretrain(round_cfg, resume=last.exists())
         planner = str(Path(round_cfg.out) / "checkpoints" / "best.pt")
     final = final_checkpoint(run)

@@ -20,7 +20,7 @@ from envs import FAMILIES
 from envs.baselines import expert_planner
 from envs.metrics import markdown_table
 from envs.rollout import evaluate
-from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.checkpoint import finished
 from rl_bridge.collect import CollectConfig, collect_demos
 from rl_bridge.config import param, save_config
 from rl_bridge.dagger import DaggerConfig, dagger, final_checkpoint
@@ -105,7 +105,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
 
     stage("pretrain")
     pre_last = Path(pre_cfg.out) / "checkpoints" / "last.pt"
-    if not _finished(pre_last, "epoch", pre_cfg.optim.epochs):
+    if not finished(pre_last, "epoch", pre_cfg.optim.epochs):
         pretrain(pre_cfg, resume=pre_last.exists())
     timings["pretrain"] = time.monotonic() - timings["pretrain"]
 
@@ -116,7 +116,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
 
     stage("finetune")
     ft_last = Path(ft_cfg.out) / "checkpoints" / "last.pt"
-    if not _finished(ft_last, "frames", ft_cfg.collector.total_frames):
+    if not finished(ft_last, "frames", ft_cfg.collector.total_frames):
         finetune(ft_cfg, resume=ft_last.exists())
     timings["finetune"] = time.monotonic() - timings["finetune"]
 
@@ -149,8 +149,3 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     print("\nwall time [s]: " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()))
     print(f"report: {report}")
     return results
-
-
-def _finished(last: Path, counter: str, target: int) -> bool:
-    """Whether a stage's last checkpoint already reached its target (so the stage is done)."""
-    return last.exists() and load_checkpoint(last).counters.get(counter, 0) >= target

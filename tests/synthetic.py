@@ -7,6 +7,16 @@ from tensordict import TensorDict
 
 from rl_bridge.data import frames_from
 
+# Overrides of a planner that trains in seconds (pretraining and aggregation tests).
+TINY_PLANNER = [
+    "planner.n_anchors=6",
+    "planner.n_steps=4",
+    "planner.net.d_model=16",
+    "planner.net.heads=2",
+    "planner.net.time_features=8",
+    "planner.net.critic_hidden=8",
+]
+
 
 def demo_frames(n: int = 320) -> TensorDict:
     """n frames in episodes of 16: lateral offset follows feature 1 of row 1, speed row 0's 2."""

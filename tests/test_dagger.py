@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from synthetic import demo_frames
+from synthetic import TINY_PLANNER, demo_frames
 
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.collect import PerturbConfig, _record_episode
@@ -17,14 +17,6 @@ from rl_bridge.data import DemoDataset, write_dataset
 from rl_bridge.errors import ConfigError
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
-TINY_PLANNER = [
-    "planner.n_anchors=6",
-    "planner.n_steps=4",
-    "planner.net.d_model=16",
-    "planner.net.heads=2",
-    "planner.net.time_features=8",
-    "planner.net.critic_hidden=8",
-]
 DEMO_META = {"families": ["clear", "parked"], "seeds": [0, 9], "config": {"control_steps": 5}}
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from synthetic import demo_frames
+from synthetic import TINY_PLANNER, demo_frames
 
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import from_dict, load_config
@@ -16,12 +16,7 @@ from rl_bridge.policy import BridgePlanner
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
 TINY = [
-    "planner.n_anchors=6",
-    "planner.n_steps=4",
-    "planner.net.d_model=16",
-    "planner.net.heads=2",
-    "planner.net.time_features=8",
-    "planner.net.critic_hidden=8",
+    *TINY_PLANNER,
     "optim.batch_size=32",
     "optim.lr=3e-3",
     "optim.t0=2",
