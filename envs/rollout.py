@@ -104,7 +104,7 @@ def _run_tasks(
     envs: dict[tuple[str, bool], PlanEnv] = {}
     out = []
     if hasattr(planner, "plan_batch"):
-        out = _run_lockstep(planner, [t for t in tasks if not t[2]], control_steps)
+        out = run_lockstep(planner, [t for t in tasks if not t[2]], control_steps)
         tasks = [t for t in tasks if t[2]]
     for family, seed, record in tasks:
         key = (family, record)
@@ -119,11 +119,21 @@ def _run_tasks(
     return out
 
 
-def _run_lockstep(
-    planner: BatchPlanner, tasks: Sequence[tuple[str, int, bool]], control_steps: int
+StepHook = Callable[[int, PlanEnv, np.ndarray, np.ndarray], np.ndarray]
+
+
+def run_lockstep(
+    planner: BatchPlanner,
+    tasks: Sequence[tuple[str, int, bool]],
+    control_steps: int,
+    on_step: StepHook | None = None,
 ) -> list[EpisodeMetrics]:
     """Episodes in groups of LOCKSTEP that advance together: one ``plan_batch`` call plans for
-    every running episode of the group (a learned plan costs about as much for 16 as for 1)."""
+    every running episode of the group (a learned plan costs about as much for 16 as for 1).
+
+    on_step(i, env, obs, plan) -> the plan to execute: called before every step of task i, so a
+    caller can watch each state (or replace the plan) without a loop of its own.
+    """
     pool: dict[str, list[PlanEnv]] = {}
     out = []
     for start in range(0, len(tasks), LOCKSTEP):
@@ -143,6 +153,8 @@ def _run_lockstep(
             plans = planner.plan_batch(np.stack([obs[i] for i in running]))
             still = []
             for i, plan in zip(running, plans, strict=True):
+                if on_step is not None:
+                    plan = on_step(start + i, envs[i], obs[i], plan)
                 obs[i], _, terminated, truncated, info = envs[i].step(plan)
                 if terminated or truncated:
                     results[i] = EpisodeMetrics.from_info(info, group[i][0], group[i][1])

@@ -30,9 +30,9 @@ from tqdm import tqdm
 
 from envs import FAMILIES
 from envs.expert import Expert
-from envs.rollout import LOCKSTEP
+from envs.rollout import LOCKSTEP, run_lockstep
 from envs.seeds import SEED_RANGES
-from envs.wrappers import make_plan_env
+from envs.wrappers import PlanEnv
 from rl_bridge.checkpoint import finished, load_checkpoint
 from rl_bridge.collect import FilterConfig, FrameBuilder
 from rl_bridge.config import from_dict, param, save_config, to_dict
@@ -94,43 +94,31 @@ def _relabel(
 ) -> list[dict]:
     """Worker: the planner drives each (family, seed) episode, the expert labels every state.
 
-    Episodes run LOCKSTEP at a time so the planner plans for all of them in one call; each has
-    its own expert, so the expert's overtake-or-follow state follows the planner's episode.
+    ``envs.rollout.run_lockstep`` drives them LOCKSTEP at a time (one planner call for all); each
+    has its own expert, so the expert's overtake-or-follow state follows the planner's episode.
     """
     torch.set_num_threads(1)
-    planner = CheckpointPlanner(checkpoint)
-    out = []
-    for start in range(0, len(tasks), LOCKSTEP):
-        group = tasks[start : start + LOCKSTEP]
-        envs = [make_plan_env(family, control_steps) for family, _ in group]
-        experts = [Expert() for _ in group]
-        rngs = [np.random.default_rng([seed, 2]) for _, seed in group]
-        obs = [env.reset(seed=seed)[0] for env, (_, seed) in zip(envs, group, strict=True)]
-        records = [{"observation": [], "expert_plan": [], "temporal": []} for _ in group]
-        success = [False] * len(group)
-        running = list(range(len(group)))
-        while running:
-            plans = planner.plan_batch(np.stack([obs[i] for i in running]))
-            still = []
-            for i, plan in zip(running, plans, strict=True):
-                label, temporal = experts[i].plan_with_temporal(envs[i])
-                records[i]["observation"].append(obs[i])
-                records[i]["expert_plan"].append(label)
-                records[i]["temporal"].append(temporal)
-                if rngs[i].random() < expert_prob:
-                    plan = label
-                obs[i], _, terminated, truncated, info = envs[i].step(plan)
-                if terminated or truncated:
-                    success[i] = bool(info["success"])
-                else:
-                    still.append(i)
-            running = still
-        for env in envs:
-            env.close()
-        for rec, ok in zip(records, success, strict=True):
-            out.append({k: np.stack(v).astype(np.float32) for k, v in rec.items()})
-            out[-1]["success"] = ok
-    return out
+    experts = [Expert() for _ in tasks]
+    rngs = [np.random.default_rng([seed, 2]) for _, seed in tasks]
+    records = [{"observation": [], "expert_plan": [], "temporal": []} for _ in tasks]
+
+    def label(i: int, env: PlanEnv, obs: np.ndarray, plan: np.ndarray) -> np.ndarray:
+        expert_plan, temporal = experts[i].plan_with_temporal(env)
+        records[i]["observation"].append(obs)
+        records[i]["expert_plan"].append(expert_plan)
+        records[i]["temporal"].append(temporal)
+        return expert_plan if rngs[i].random() < expert_prob else plan
+
+    metrics = run_lockstep(
+        CheckpointPlanner(checkpoint),
+        [(family, seed, False) for family, seed in tasks],
+        control_steps,
+        on_step=label,
+    )
+    return [
+        {**{k: np.stack(v).astype(np.float32) for k, v in rec.items()}, "success": m.success}
+        for rec, m in zip(records, metrics, strict=True)
+    ]
 
 
 def relabel_rollouts(
