@@ -8,8 +8,9 @@ Public API (this package never imports ``rl_bridge``):
 - ``seeds`` / ``SEED_RANGES`` (envs.seeds): disjoint demo / RL-train / evaluation seeds.
 - ``N_TOKENS``, ``N_FEATURES`` (envs.observation), ``PLAN_DIM`` (envs.plan).
 
-Gymnasium ids, all registered here: ``rl_bridge/Overtake<Family>-v0`` (OvertakingEnv, low-level
-action) and ``rl_bridge/PlanOvertake<Family>-v0`` (PlanEnv), Family in Clear, Parked, Oncoming,
+Gymnasium ids, all registered here for every discovered family (``FAMILIES``: the YAMLs at the
+top level of configs/scenarios/): ``rl_bridge/Overtake<Family>-v0`` (OvertakingEnv, low-level
+action) and ``rl_bridge/PlanOvertake<Family>-v0`` (PlanEnv), e.g. Clear, Parked, Oncoming,
 OncomingHard (``ENV_IDS`` / ``PLAN_ENV_IDS`` map family names to ids).
 """
 

@@ -2,6 +2,9 @@
 
 RL training mixes the out-of-distribution family with the in-distribution ones in every worker;
 drawing the family from the episode seed keeps "same seed, same episode" true for the mixture.
+Families are names or scenario YAML paths; ``info["family_id"]`` is the family's index in the
+mixture's own list (so a family given by path is told apart too), and ``reward`` overrides some
+reward weights of every family (a run's ``env.reward``).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import numpy as np
 import torch
 from torchrl.envs import GymWrapper
 
+from envs.scenario import load_scenario, with_reward
 from envs.wrappers import InfoReader, PlanEnv, make_plan_env
 
 
@@ -32,6 +36,7 @@ class FamilyMixEnv(gym.Env):
         weights: Sequence[float],
         control_steps: int = 5,
         episode_seeds: Sequence[int] | None = None,
+        reward: dict[str, float] | None = None,
     ) -> None:
         if len(families) != len(weights) or not families:
             raise ValueError("families and weights must be non-empty and of equal length")
@@ -39,12 +44,15 @@ class FamilyMixEnv(gym.Env):
         if (w < 0).any() or w.sum() <= 0:
             raise ValueError(f"family weights must be >= 0 with a positive sum, got {weights}")
         self.weights = w / w.sum()
-        self.envs = [make_plan_env(f, control_steps) for f in families]
+        self.envs = [
+            make_plan_env(with_reward(load_scenario(f), reward or {}), control_steps)
+            for f in families
+        ]
         self.observation_space = self.envs[0].observation_space
         self.action_space = self.envs[0].action_space
         self.episode_seeds = list(episode_seeds) if episode_seeds is not None else None
         self._next_seed = 0
-        self.active = self.envs[0]
+        self.active_id = 0
 
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
@@ -55,11 +63,13 @@ class FamilyMixEnv(gym.Env):
             self._next_seed += 1
         if seed is None:
             seed = int(self.np_random.integers(2**31))
-        self.active = self.envs[family_of_seed(seed, self.weights)]
-        return self.active.reset(seed=seed, options=options)
+        self.active_id = family_of_seed(seed, self.weights)
+        obs, info = self.envs[self.active_id].reset(seed=seed, options=options)
+        return obs, {**info, "family_id": self.active_id}
 
     def step(self, plan: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        return self.active.step(plan)
+        obs, reward, terminated, truncated, info = self.envs[self.active_id].step(plan)
+        return obs, reward, terminated, truncated, {**info, "family_id": self.active_id}
 
     def close(self) -> None:
         for env in self.envs:
@@ -73,9 +83,11 @@ def make_mixed_torchrl_env(
     control_steps: int = 5,
     episode_seeds: Sequence[int] | None = None,
     device: str | torch.device = "cpu",
+    reward: dict[str, float] | None = None,
 ) -> GymWrapper:
     """torchrl env over a family mixture, with the same specs and info as `make_torchrl_env`."""
-    env = GymWrapper(FamilyMixEnv(families, weights, control_steps, episode_seeds), device=device)
+    mix = FamilyMixEnv(families, weights, control_steps, episode_seeds, reward)
+    env = GymWrapper(mix, device=device)
     env.set_info_dict_reader(InfoReader())
     if seed is not None:
         env.set_seed(seed)

@@ -42,6 +42,7 @@ A_SCALE = 5.0  # [m/s^2]
 RANGE_AHEAD = 500.0  # [m]
 RANGE_BEHIND = 60.0  # [m]
 OBS_BOUND = 10.0
+EGO_LATERAL = 4  # ego-row feature: lateral offset from the ego lane centre [lane widths]
 
 
 def encode(ego: np.ndarray, others: np.ndarray, route_left: float, time_left: float) -> np.ndarray:

@@ -11,13 +11,15 @@ Action: highway-env ``ContinuousAction`` [acceleration, steering] in [-1, 1]^2 (
 Observation: ``envs.observation`` tokens (11, 8) by default; ``observation={"type": "Kinematics"}``
 gives highway-env's stock observation of the same scene (for benchmarks).
 
-Other vehicles are scripted at constant speed along their lane: leads do not react to the ego and
-oncoming drivers do not brake for it, so a blind overtake into an oncoming gap that is too short
-ends in a head-on collision. Their collisions are only checked against the ego.
+Other vehicles follow the scenario's ``traffic`` models. ``scripted`` (the four families): constant
+speed along their lane, leads do not react to the ego and oncoming drivers do not brake for it, so a
+blind overtake into an oncoming gap that is too short ends in a head-on collision. ``idm``:
+highway-env's ``IDMVehicle`` on its lane, braking for whatever is ahead in it (the ego included).
+Their collisions are only checked against the ego.
 
 Info keys added per control step: success, collided, offroad, timeout, route_completion [%],
 driving_score [%], efficiency [%], comfort [%], oncoming_time [s], min_ttc [s], elapsed [s],
-in_oncoming_lane, family_id (index in ``FAMILIES``, -1 for a custom scenario).
+in_oncoming_lane, family_id (index in ``FAMILIES``, -1 for a family given by path).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from highway_env.envs.common.action import action_factory
 from highway_env.envs.common.observation import observation_factory
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
@@ -72,6 +75,26 @@ class ScriptedVehicle(Vehicle):
         self.impact = None
 
 
+class ReactiveVehicle(IDMVehicle):
+    """highway-env's IDM driver held to its lane: no lane changes, no turn at the road's end."""
+
+    def __init__(self, road: Road, position: np.ndarray, heading: float, speed: float) -> None:
+        super().__init__(
+            road, position, heading, speed, target_speed=speed, enable_lane_change=False
+        )
+        self.check_collisions = False  # only pairs with the ego are checked
+
+    def follow_road(self) -> None:
+        """Keeps its lane past the road's end (highway-env would route it into a U-turn)."""
+
+
+def _traffic_vehicle(
+    model: str, road: Road, position: np.ndarray, heading: float, speed: float
+) -> Vehicle:
+    cls = ReactiveVehicle if model == "idm" else ScriptedVehicle
+    return cls(road, position, heading, speed)
+
+
 class OvertakingEnv(AbstractEnv):
     """Overtake a slow lead column on a two-way road (one scenario family per instance)."""
 
@@ -86,7 +109,7 @@ class OvertakingEnv(AbstractEnv):
         )
         name = self.scenario.name
         self.family_id = FAMILIES.index(name) if name in FAMILIES else -1
-        self._others: list[ScriptedVehicle] = []
+        self._others: list[Vehicle] = []
         super().__init__(config, render_mode)
 
     @classmethod
@@ -206,7 +229,9 @@ class OvertakingEnv(AbstractEnv):
         for i in range(rng.integers(cfg.lead_count[0], cfg.lead_count[1] + 1)):
             if i:
                 x += rng.uniform(*cfg.lead_spacing)
-            lead = ScriptedVehicle(self.road, np.array([x, EGO_LANE_Y]), 0.0, lead_speed)
+            lead = _traffic_vehicle(
+                cfg.traffic.leads, self.road, np.array([x, EGO_LANE_Y]), 0.0, lead_speed
+            )
             lead.color = VehicleGraphics.BLUE
             self._others.append(lead)
 
@@ -219,16 +244,29 @@ class OvertakingEnv(AbstractEnv):
             first = EGO_START_X + (v0 + speeds[0]) * meet
             xs = first + np.concatenate([[0.0], np.cumsum(gaps)])
             for x_j, v_j in zip(xs, speeds, strict=True):
+                position = np.array([x_j, ONCOMING_LANE_Y])
                 self._others.append(
-                    ScriptedVehicle(self.road, np.array([x_j, ONCOMING_LANE_Y]), np.pi, v_j)
+                    _traffic_vehicle(cfg.traffic.oncoming, self.road, position, np.pi, v_j)
                 )
         self.road.vehicles.extend(self._others)
 
     # --- per control step ----------------------------------------------------------------------
 
     def _simulate(self, action: np.ndarray | None = None) -> None:
+        self._vary_lead_speed()
         super()._simulate(action)
         self._update_episode()
+
+    def _vary_lead_speed(self) -> None:
+        """IDM leads with a ``lead_speed_period``: the first lead's desired speed is redrawn
+        every period (from the seeded generator, after the scene's own draws)."""
+        period = self.scenario.traffic.lead_speed_period
+        first = self._others[0]
+        if not (period > 0 and isinstance(first, ReactiveVehicle)):
+            return
+        every = max(round(period / self.dt), 1)  # [control steps]
+        if self._control_steps and self._control_steps % every == 0:
+            first.target_speed = float(self.np_random.uniform(*self.scenario.lead_speed))
 
     def _update_episode(self) -> None:
         """Advance the episode bookkeeping once per control step (rewards, metrics, outcome)."""
@@ -315,8 +353,8 @@ class OvertakingEnv(AbstractEnv):
         return max(1.0 - self._control_steps * self.dt / self.scenario.time_limit, 0.0)
 
     @property
-    def others(self) -> list[ScriptedVehicle]:
-        """The scripted (non-ego) vehicles: leads first (nearest first), then oncoming."""
+    def others(self) -> list[Vehicle]:
+        """The non-ego vehicles: leads first (nearest first), then oncoming."""
         return self._others
 
     def vehicle_states(self) -> tuple[np.ndarray, np.ndarray]:

@@ -11,8 +11,9 @@ a picklable zero-argument ``planner_factory`` (a module-level function or a
 checkpoint once per worker. Workers run with one torch thread: two processes on two cores is the
 fast configuration here, more threads oversubscribe the CPU.
 
-Episodes are (family, seed) pairs: the first ``episodes`` seeds of ``seed_stage``'s range
-(envs.seeds) for every family, so every planner meets the same episodes. Results do not depend on
+Episodes are (family, seed) pairs, a family given by name or scenario YAML path and reported by
+name: the first ``episodes`` seeds of ``seed_stage``'s range (envs.seeds) for every family, so
+every planner meets the same episodes. Results do not depend on
 the number of workers.
 
 ``record_episode`` runs one episode in the calling process and returns its frames (the plan drawn
@@ -31,7 +32,7 @@ import numpy as np
 import torch
 
 from envs.metrics import EpisodeMetrics, aggregate
-from envs.scenario import FAMILIES
+from envs.scenario import FAMILIES, family_name
 from envs.seeds import seeds as seed_list
 from envs.wrappers import PlanEnv, make_plan_env
 
@@ -61,7 +62,7 @@ def run_episode(env: PlanEnv, planner: Planner, seed: int, family: str) -> Episo
     while not done:
         obs, _, terminated, truncated, info = env.step(planner(obs, env))
         done = terminated or truncated
-    return EpisodeMetrics.from_info(info, family, seed)
+    return EpisodeMetrics.from_info(info, family_name(family), seed)
 
 
 def write_gif(
@@ -113,7 +114,7 @@ def _run_tasks(
         env = envs[key]
         out.append(run_episode(env, planner, seed, family))
         if record and video_dir is not None:
-            write_gif(Path(video_dir) / f"{family}.gif", env.frames)
+            write_gif(Path(video_dir) / f"{family_name(family)}.gif", env.frames)
     for env in envs.values():
         env.close()
     return out
@@ -157,7 +158,8 @@ def run_lockstep(
                     plan = on_step(start + i, envs[i], obs[i], plan)
                 obs[i], _, terminated, truncated, info = envs[i].step(plan)
                 if terminated or truncated:
-                    results[i] = EpisodeMetrics.from_info(info, group[i][0], group[i][1])
+                    name = family_name(group[i][0])
+                    results[i] = EpisodeMetrics.from_info(info, name, group[i][1])
                 else:
                     still.append(i)
             running = still
@@ -200,7 +202,7 @@ def evaluate_episodes(
                 _run_tasks, [(planner_factory, c, control_steps, video) for c in chunks]
             )
         results = [m for part in parts for m in part]
-    order = {f: i for i, f in enumerate(families)}
+    order = {family_name(f): i for i, f in enumerate(families)}
     return sorted(results, key=lambda m: (order[m.family], m.seed))
 
 
@@ -228,4 +230,5 @@ def evaluate(
         control_steps,
         video_dir,
     )
-    return {f: aggregate([m for m in eps if m.family == f]) for f in families}
+    names = [family_name(f) for f in families]
+    return {f: aggregate([m for m in eps if m.family == f]) for f in names}

@@ -13,18 +13,27 @@ The ego starts at x = ``EGO_START_X`` and succeeds once its centre passes
 x = ``EGO_START_X + route_length`` within ``time_limit`` without collision or leaving the road.
 
 Every range ``(low, high)`` below is sampled uniformly from the episode seed (integer ranges
-inclusive). A YAML file overrides any subset of the defaults; an unknown key is an error that names
-the key. ``validate`` rejects a scenario in which a planner that never overtakes could still finish
-the route, so "overtaking is needed" is a checked property of every family.
+inclusive). A YAML file overrides any subset of the defaults; an unknown key, a bad range or an
+unsolvable setting is a ``ScenarioError`` whose one line names the file and the field.
+``validate`` rejects a scenario in which a planner that never overtakes could still finish the
+route, so "overtaking is needed" is a checked property of every family.
+
+Families are discovered: every YAML at the top level of ``configs/scenarios/`` is a family named by
+its file stem, and ``FAMILIES`` lists them by role (``ROLES`` order), then by name. Anywhere a
+family is named, a path to a YAML file works as well (``resolve_family``, ``family_name``). A
+family's ``role`` says how the pipeline may use it: ``demo`` families give demonstrations (and may
+be trained on), ``train`` families are trained on but never demonstrated, ``held_out`` families
+are only evaluated. How to write one: docs/scenarios.md.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from omegaconf import OmegaConf
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
 LANE_WIDTH = 4.0  # [m]
 EGO_LANE_Y = 4.0  # [m] centre of the ego lane
@@ -36,8 +45,13 @@ EGO_START_X = 50.0  # [m]
 VEHICLE_LENGTH = 5.0  # [m] highway-env's Vehicle.LENGTH
 COMFORT_DECEL = 4.0  # [m/s^2] braking every start must allow
 STOP_MARGIN = 5.0  # [m]
-FAMILIES = ("clear", "parked", "oncoming", "oncoming-hard")
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
+ROLES = ("demo", "train", "held_out")
+TRAFFIC_MODELS = ("scripted", "idm")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or config is malformed; the message names the file (if any) and field."""
 
 
 def _help(text: str) -> dict[str, str]:
@@ -65,10 +79,29 @@ class RewardConfig:
 
 
 @dataclass
+class TrafficConfig:
+    """How the other vehicles drive, per role: ``scripted`` at constant speed along their lane,
+    or ``idm``, highway-env's ``IDMVehicle`` (no lane changes) keeping its gap to whatever is
+    ahead in its lane, the ego included: leads brake for an ego that cuts in, oncoming drivers
+    brake for an ego in their lane."""
+
+    leads: str = field(default="scripted", metadata=_help("scripted | idm"))
+    oncoming: str = field(default="scripted", metadata=_help("scripted | idm"))
+    lead_speed_period: float = field(
+        default=0.0,
+        metadata=_help(
+            "[s] idm leads: the first lead draws a new desired speed from lead_speed this often "
+            "(0: it keeps one), so the column speeds up and slows down"
+        ),
+    )
+
+
+@dataclass
 class ScenarioConfig:
     """One scenario family: road, traffic and perturbation ranges (units in each help text)."""
 
-    name: str = field(default="clear", metadata=_help("family name"))
+    name: str = field(default="clear", metadata=_help("family name (a file's: its stem)"))
+    role: str = field(default="train", metadata=_help("demo | train | held_out"))
     route_length: float = field(default=800.0, metadata=_help("[m] distance to the goal"))
     time_limit: float = field(default=50.0, metadata=_help("[s] episode truncated after it"))
     speed_limit: float = field(
@@ -106,6 +139,9 @@ class ScenarioConfig:
     oncoming_gap: tuple[float, float] = field(
         default=(30.0, 150.0), metadata=_help("[m] centre to centre between oncoming vehicles")
     )
+    traffic: TrafficConfig = field(
+        default_factory=TrafficConfig, metadata=_help("driver models of leads and oncoming")
+    )
     reward: RewardConfig = field(default_factory=RewardConfig, metadata=_help("reward weights"))
 
     def __post_init__(self) -> None:
@@ -126,44 +162,141 @@ class ScenarioConfig:
 
 def _check_range(name: str, value: tuple[float, float], minimum: float = 0.0) -> None:
     if len(value) != 2 or not (minimum <= value[0] <= value[1]):
-        raise ValueError(f"{name} must be a range (low, high) with {minimum} <= low <= high")
+        raise ScenarioError(
+            f"field '{name}': must be a range [low, high] with {minimum} <= low <= high, "
+            f"got {list(value)}"
+        )
+
+
+def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ScenarioError(f"field '{name}': {value!r} is not one of {', '.join(allowed)}")
 
 
 def validate(cfg: ScenarioConfig) -> None:
-    """Raise ValueError when a scenario is malformed or could be finished without overtaking."""
+    """Raise ScenarioError when a scenario is malformed or could be finished without overtaking."""
     for f in fields(cfg):
         if isinstance(getattr(cfg, f.name), tuple):
             _check_range(f.name, getattr(cfg, f.name))
+    _check_choice("role", cfg.role, ROLES)
+    _check_choice("traffic.leads", cfg.traffic.leads, TRAFFIC_MODELS)
+    _check_choice("traffic.oncoming", cfg.traffic.oncoming, TRAFFIC_MODELS)
+    if cfg.traffic.lead_speed_period < 0:
+        raise ScenarioError("field 'traffic.lead_speed_period': must be >= 0 [s]")
+    if cfg.traffic.leads == "idm" and cfg.lead_speed[0] <= 0:
+        raise ScenarioError(
+            "field 'traffic.leads': idm leads need lead_speed low > 0 (parked leads are scripted)"
+        )
     if cfg.lead_count[0] < 1:
-        raise ValueError("lead_count low must be >= 1: every family has a lead to overtake")
+        raise ScenarioError("field 'lead_count': low must be >= 1, every family has a lead")
     if cfg.lead_spacing[0] < 2 * VEHICLE_LENGTH:
-        raise ValueError("lead_spacing low must leave room between leads (>= 10 m)")
-    if cfg.route_length <= 0 or cfg.time_limit <= 0 or cfg.speed_limit <= 0:
-        raise ValueError("route_length, time_limit and speed_limit must be positive")
+        raise ScenarioError("field 'lead_spacing': low must leave room between leads (>= 10 m)")
+    for name in ("route_length", "time_limit", "speed_limit"):
+        if not getattr(cfg, name) > 0:
+            raise ScenarioError(f"field '{name}': must be positive, got {getattr(cfg, name)}")
+    if cfg.lead_speed[1] > cfg.speed_limit:
+        raise ScenarioError(
+            f"field 'lead_speed': high {cfg.lead_speed[1]} m/s exceeds speed_limit "
+            f"{cfg.speed_limit} m/s, so there would be nothing to overtake"
+        )
     # A stop behind the lead must be possible at a comfortable deceleration, whatever is sampled.
     stop = (cfg.ego_speed[1] - cfg.lead_speed[0]) ** 2 / (2 * COMFORT_DECEL) + STOP_MARGIN
     if cfg.lead_gap[0] - VEHICLE_LENGTH < stop:
-        raise ValueError(
-            f"scenario {cfg.name!r}: lead_gap low {cfg.lead_gap[0]} m leaves no room to stop "
-            f"behind the lead (needs >= {stop + VEHICLE_LENGTH:.0f} m)"
+        raise ScenarioError(
+            f"field 'lead_gap': low {cfg.lead_gap[0]} m leaves no room to stop behind the lead "
+            f"from ego_speed high {cfg.ego_speed[1]} m/s (needs >= {stop + VEHICLE_LENGTH:.0f} m)"
         )
     # Never overtaking: the ego ends at least one vehicle length behind the first lead.
     best_keep = cfg.lead_gap[1] + cfg.lead_speed[1] * cfg.time_limit - VEHICLE_LENGTH
     if best_keep >= cfg.route_length:
-        raise ValueError(
-            f"scenario {cfg.name!r}: a planner that never overtakes could reach {best_keep:.0f} m "
+        raise ScenarioError(
+            f"field 'route_length': a planner that never overtakes could reach {best_keep:.0f} m "
             f"of the {cfg.route_length:.0f} m route; slow the leads or shorten time_limit"
         )
     if math.isnan(cfg.ego_lateral_offset) or cfg.ego_lateral_offset > LANE_WIDTH / 2:
-        raise ValueError("ego_lateral_offset must stay inside the ego lane (<= 2 m)")
+        raise ScenarioError("field 'ego_lateral_offset': must stay inside the ego lane (<= 2 m)")
 
 
-def load_scenario(name_or_path: str | Path) -> ScenarioConfig:
-    """Load a family by name (``configs/scenarios/<name>.yaml``) or from a YAML path."""
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml"):
-        path = SCENARIO_DIR / f"{name_or_path}.yaml"
+def _is_path(spec: str | Path) -> bool:
+    return Path(spec).suffix in (".yaml", ".yml")
+
+
+def _read(path: Path) -> ScenarioConfig:
+    """The scenario of one YAML file, named by its stem; errors name the file and the field."""
     if not path.is_file():
-        raise FileNotFoundError(f"no scenario file {path} (families: {', '.join(FAMILIES)})")
-    merged = OmegaConf.merge(OmegaConf.structured(ScenarioConfig), OmegaConf.load(path))
-    return OmegaConf.to_object(merged)
+        raise ScenarioError(f"{path}: no such scenario file")
+    try:
+        raw = OmegaConf.load(path)
+        if raw.get("name", path.stem) != path.stem:
+            raise ScenarioError(f"field 'name': {raw.name!r} differs from the file name")
+        raw.name = path.stem
+        merged = OmegaConf.merge(OmegaConf.structured(ScenarioConfig), raw)
+        return OmegaConf.to_object(merged)
+    except ConfigKeyError as exc:
+        parent = exc.full_key.rpartition(".")[0]
+        known = [f.name for f in fields(_nested(parent))]
+        raise ScenarioError(
+            f"{path}: field '{exc.full_key}': unknown; allowed: {', '.join(known)}"
+        ) from None
+    except OmegaConfBaseException as exc:
+        reason = str(exc).splitlines()[0]
+        raise ScenarioError(f"{path}: field '{exc.full_key}': {reason}") from None
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+
+
+def _nested(key: str) -> type:
+    """The dataclass that holds fields under ``key`` ("" -> ScenarioConfig)."""
+    return {"": ScenarioConfig, "traffic": TrafficConfig, "reward": RewardConfig}.get(
+        key, ScenarioConfig
+    )
+
+
+def discover(directory: Path = SCENARIO_DIR) -> dict[str, Path]:
+    """Family name -> YAML for every file at the top level of ``directory``, ordered by role
+    (demo, train, held_out), then name."""
+    found = {p.stem: (_read(p).role, p) for p in sorted(directory.glob("*.yaml"))}
+    order = sorted(found, key=lambda n: (ROLES.index(found[n][0]), n))
+    return {name: found[name][1] for name in order}
+
+
+FAMILY_FILES = discover()
+FAMILIES = tuple(FAMILY_FILES)
+
+
+def resolve_family(spec: str | Path) -> Path:
+    """The YAML of a family given by name or by path; a path named like a built-in family but
+    elsewhere is refused, so a name always means one scenario."""
+    if not _is_path(spec):
+        if spec not in FAMILY_FILES:
+            raise ScenarioError(
+                f"unknown family {spec!r}; allowed: {', '.join(FAMILIES)} or a path to a "
+                "scenario YAML"
+            )
+        return FAMILY_FILES[spec]
+    path = Path(spec)
+    known = FAMILY_FILES.get(path.stem)
+    if known is not None and path.resolve() != known.resolve():
+        raise ScenarioError(
+            f"{path}: the name {path.stem!r} is a built-in family's ({known}); rename the file"
+        )
+    return path
+
+
+def family_name(spec: str | Path) -> str:
+    """A family's name: the spec itself, or a YAML path's stem."""
+    return Path(spec).stem if _is_path(spec) else str(spec)
+
+
+def with_reward(cfg: ScenarioConfig, overrides: dict[str, float]) -> ScenarioConfig:
+    """The scenario with some reward weights replaced (a run's ``env.reward`` overrides)."""
+    known = [f.name for f in fields(RewardConfig)]
+    unknown = [k for k in overrides if k not in known]
+    if unknown:
+        raise ScenarioError(f"reward terms {unknown} are unknown; allowed: {', '.join(known)}")
+    return replace(cfg, reward=replace(cfg.reward, **overrides))
+
+
+def load_scenario(spec: str | Path) -> ScenarioConfig:
+    """Load a family by name (``configs/scenarios/<name>.yaml``) or from a YAML path."""
+    return _read(resolve_family(spec))

@@ -19,11 +19,13 @@ from tqdm import tqdm
 from envs import FAMILIES
 from envs.expert import Expert
 from envs.plan import N_PATH_POINTS
+from envs.scenario import family_name
 from envs.seeds import SEED_RANGES
 from envs.wrappers import make_plan_env
 from rl_bridge.config import param, to_dict
-from rl_bridge.data import FRAME_KEYS, FilterStats, filter_frames, write_dataset
+from rl_bridge.data import FRAME_KEYS, FilterStats, changed_frames, filter_frames, write_dataset
 from rl_bridge.errors import ConfigError
+from rl_bridge.families import load_families
 
 
 @dataclass
@@ -52,7 +54,9 @@ class PerturbConfig:
 @dataclass
 class CollectConfig:
     out: str = param("runs/demos", "dataset directory to create")
-    families: list[str] = param(["clear", "parked"], "families to demonstrate (in-distribution)")
+    families: list[str] = param(
+        ["clear", "parked"], "families to demonstrate: role demo, names or scenario YAML paths"
+    )
     episodes: int = param(1200, "episodes per family", ge=1)
     seed_start: int = param(0, "first episode seed; seeds must lie in the demo range", ge=0)
     workers: int = param(2, "worker processes", ge=1)
@@ -134,9 +138,25 @@ class FrameBuilder:
         self.parts: dict[str, list[torch.Tensor]] = {k: [] for k in FRAME_KEYS}
         self.stats = FilterStats(0, 0, 0)
         self.episodes = 0
+        self.family_names = list(FAMILIES)  # the dataset's "family" ids index this list
 
-    def add(self, episode: dict[str, np.ndarray], family: str, seed: int) -> None:
-        """episode: observation (T, V, F), expert_plan (T, P), temporal (T, M, 2) arrays."""
+    def family_id(self, family: str) -> int:
+        """Built-in families keep their ``FAMILIES`` index; one given by path is appended."""
+        name = family_name(family)
+        if name not in self.family_names:
+            self.family_names.append(name)
+        return self.family_names.index(name)
+
+    def add(
+        self,
+        episode: dict[str, np.ndarray],
+        family: str,
+        seed: int,
+        eligible: np.ndarray | None = None,
+    ) -> None:
+        """episode: observation (T, V, F), expert_plan (T, P), temporal (T, M, 2) arrays;
+        eligible: (T,) bool, the frames that may be kept at all. The filter still judges each
+        frame against its true predecessor, so the eligible ones are kept by the same rule."""
         n = len(episode["expert_plan"])
         if self.cfg.enabled:
             keep, stats = filter_frames(
@@ -148,6 +168,16 @@ class FrameBuilder:
             )
         else:
             keep, stats = np.ones(n, dtype=bool), FilterStats(n, n, 0)
+        if eligible is not None:
+            changed = (
+                changed_frames(episode["expert_plan"], self.cfg.speed_tol, self.cfg.angle_tol_deg)
+                if self.cfg.enabled
+                else keep
+            )
+            keep = keep & eligible
+            stats = FilterStats(
+                int(eligible.sum()), int((keep & changed).sum()), int((keep & ~changed).sum())
+            )
         self.stats = FilterStats(
             self.stats.frames + stats.frames,
             self.stats.kept_changed + stats.kept_changed,
@@ -159,7 +189,7 @@ class FrameBuilder:
         self.parts["episode"].append(torch.full((kept,), self.episodes))
         self.parts["step"].append(torch.from_numpy(np.flatnonzero(keep)).long())
         self.parts["seed"].append(torch.full((kept,), seed))
-        self.parts["family"].append(torch.full((kept,), FAMILIES.index(family)))
+        self.parts["family"].append(torch.full((kept,), self.family_id(family)))
         self.episodes += 1
 
     def build(self) -> TensorDict:
@@ -172,11 +202,7 @@ class FrameBuilder:
 
 def collect_demos(cfg: CollectConfig) -> Path:
     """Run the expert, filter, write the dataset; returns its directory."""
-    unknown = [f for f in cfg.families if f not in FAMILIES]
-    if unknown:
-        raise ConfigError(
-            f"config key 'families': unknown {unknown}; allowed: {', '.join(FAMILIES)}"
-        )
+    load_families(cfg.families, "families", roles=("demo",))
     out = Path(cfg.out)
     if (out / "meta.json").exists():
         raise ConfigError(f"{out} already holds a dataset; choose another out=DIR")
@@ -200,7 +226,7 @@ def collect_demos(cfg: CollectConfig) -> Path:
     meta = {
         "config": to_dict(cfg),
         "families": list(cfg.families),
-        "family_names": list(FAMILIES),
+        "family_names": frames.family_names,
         "seeds": [seeds[0], seeds[-1]],
         "filter": {**asdict(totals), "kept": totals.kept},
         "expert_success": {f: successes[f] / cfg.episodes for f in cfg.families},

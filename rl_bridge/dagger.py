@@ -28,8 +28,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from envs import FAMILIES
 from envs.expert import Expert
+from envs.observation import EGO_LATERAL
 from envs.rollout import LOCKSTEP, run_lockstep
 from envs.seeds import SEED_RANGES
 from envs.wrappers import PlanEnv
@@ -39,6 +39,7 @@ from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset, write_dataset
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner
+from rl_bridge.families import load_families
 from rl_bridge.policy import PlannerConfig
 from rl_bridge.train.pretrain import CHECKPOINT_KIND, PretrainConfig, PretrainOptimConfig, pretrain
 
@@ -56,11 +57,19 @@ class DaggerConfig:
     init: str = param("runs/pretrain/checkpoints/best.pt", "the pretrained planner to improve")
     out: str = param("runs/dagger", "run directory")
     rounds: int = param(3, "aggregation rounds (0: none, the pretrained planner is kept)", ge=0)
-    families: list[str] = param(["clear", "parked"], "families rolled out; among the demos'")
+    families: list[str] = param(
+        ["clear", "parked"], "families rolled out; among the demos', role demo"
+    )
     episodes: int = param(150, "planner episodes per family and round", ge=1)
     seed_start: int = param(50_000, "first rollout seed (demo range, after the demos' seeds)")
     expert_prob: float = param(
         0.0, "share of plan steps executed by the expert instead of the planner", ge=0, le=1
+    )
+    max_lateral: float = param(
+        2.0,
+        "[lane widths] keep only states with the ego this near its lane centre (0.25: the "
+        "choice to start an overtake, no aborts; 2: every state)",
+        gt=0,
     )
     workers: int = param(2, "rollout worker processes", ge=1)
     threads: int = param(2, "torch CPU threads of the training", ge=1)
@@ -154,13 +163,14 @@ def relabel_rollouts(
     for family, seed in tasks:
         ep = by_task[(family, seed)]
         successes[family] += ep["success"]
-        frames.add(ep, family, seed)
+        lateral = np.abs(ep["observation"][:, 0, EGO_LATERAL])
+        frames.add(ep, family, seed, eligible=lateral <= cfg.max_lateral)
     rates = {f: 100.0 * n / cfg.episodes for f, n in successes.items()}
     meta = {
         "config": to_dict(cfg),
         "planner": checkpoint,
         "families": list(cfg.families),
-        "family_names": list(FAMILIES),
+        "family_names": frames.family_names,
         "seeds": [seeds[0], seeds[-1]],
         "filter": {**asdict(frames.stats), "kept": frames.stats.kept},
         "planner_success": rates,
@@ -179,6 +189,7 @@ def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
     run = Path(cfg.out)
     if (run / "config.yaml").exists() and not resume:
         raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
+    load_families(cfg.families, "families", roles=("demo",))
     demos = DemoDataset.load(cfg.data)
     unknown = [f for f in cfg.families if f not in demos.meta.get("families", [])]
     if unknown:

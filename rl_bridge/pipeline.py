@@ -24,8 +24,8 @@ from rl_bridge.checkpoint import finished
 from rl_bridge.collect import CollectConfig, collect_demos
 from rl_bridge.config import param, save_config
 from rl_bridge.dagger import DaggerConfig, dagger, final_checkpoint
-from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner
+from rl_bridge.families import load_families
 from rl_bridge.report import build_report, load_result
 from rl_bridge.train.finetune import FinetuneConfig, finetune
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
@@ -34,7 +34,7 @@ from rl_bridge.train.pretrain import PretrainConfig, pretrain
 @dataclass
 class PipelineEvalConfig:
     episodes: int = param(50, "evaluation episodes per family", ge=1)
-    families: list[str] = param(list(FAMILIES), "families to evaluate")
+    families: list[str] = param(list(FAMILIES), "families to evaluate (names or YAML paths)")
     workers: int = param(2, "evaluation worker processes", ge=1)
 
 
@@ -83,11 +83,7 @@ def _evaluate(name: str, spec: str, factory, cfg: PipelineEvalConfig, out: Path)
 
 def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     """Run or continue every stage; returns {planner: {family: metrics}} of the evaluation."""
-    unknown = [f for f in cfg.eval.families if f not in FAMILIES]
-    if unknown:
-        raise ConfigError(
-            f"config key 'eval.families': unknown {unknown}; allowed: {', '.join(FAMILIES)}"
-        )
+    load_families(cfg.eval.families, "eval.families")
     run = Path(cfg.out)
     save_config(cfg, run)
     collect_cfg, pre_cfg, agg_cfg, ft_cfg = stage_configs(cfg)

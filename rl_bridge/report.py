@@ -41,6 +41,7 @@ from envs.baselines import PLANNERS
 from envs.metrics import EpisodeMetrics
 from envs.overtaking import CONTROL_FREQUENCY
 from envs.rollout import GIF_EVERY, Planner, record_episode, run_episode, write_gif
+from envs.scenario import family_name
 from envs.seeds import seeds as seed_list
 from envs.wrappers import make_plan_env
 from rl_bridge.checkpoint import load_checkpoint
@@ -380,7 +381,7 @@ def _torch_threads(n: int) -> Iterator[None]:
 def episode_gif(
     planners: Sequence[tuple[str, str]],
     out_dir: str | Path,
-    family: str = "oncoming",
+    family: str = "oncoming",  # a name or a scenario YAML path
     seed: int | None = None,
     search: int = 10,
     control_steps: int = 5,
@@ -406,12 +407,13 @@ def episode_gif(
             frames, metrics = record_episode(planner, family, seed, control_steps)
             episodes.append(RecordedEpisode(label, frames, metrics))
     lengths = [len(e.frames) for e in episodes]
-    gif = out_dir / f"episode_{family}_{seed}.gif"
+    name = family_name(family)
+    gif = out_dir / f"episode_{name}_{seed}.gif"
     write_gif(gif, compose_frames(episodes, gif_times(lengths)), every=1, last_ms=END_HOLD_MS)
     still = gif.with_suffix(".png")
     Image.fromarray(compose_frames(episodes, [min(lengths) - 1])[0]).save(still)
     return EpisodeGif(
-        gif, still, family, seed, why, [(e.label, outcome(e.metrics)) for e in episodes]
+        gif, still, name, seed, why, [(e.label, outcome(e.metrics)) for e in episodes]
     )
 
 

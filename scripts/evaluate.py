@@ -26,6 +26,7 @@ from envs.rollout import evaluate
 from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner, load_actor
+from rl_bridge.families import load_families
 from rl_bridge.report import EvalResult, evaluation_report
 
 
@@ -37,7 +38,9 @@ def main() -> None:
     who.add_argument("--policy", choices=sorted(PLANNERS), help="a rule-based planner")
     who.add_argument("--checkpoint", help="a pretraining or fine-tuning checkpoint")
     parser.add_argument(
-        "--scenarios", default=",".join(FAMILIES), help=f"comma list of {', '.join(FAMILIES)}"
+        "--scenarios",
+        default=",".join(FAMILIES),
+        help=f"comma list of families ({', '.join(FAMILIES)}) or scenario YAML paths",
     )
     parser.add_argument("--episodes", type=int, default=200, help="episodes per family")
     parser.add_argument("--seed-offset", type=int, default=0, help="offset into the eval seeds")
@@ -51,9 +54,7 @@ def main() -> None:
     report.add_argument("--no-report", action="store_true", help="write no report")
     args = parser.parse_args()
     families = [f for f in args.scenarios.split(",") if f]
-    unknown = [f for f in families if f not in FAMILIES]
-    if unknown:
-        raise ConfigError(f"--scenarios: unknown {unknown}; allowed: {', '.join(FAMILIES)}")
+    names = [s.name for s in load_families(families, "--scenarios")]
     if args.episodes < 1 or args.workers < 1 or args.seed_offset < 0:
         raise ConfigError("--episodes and --workers must be >= 1, --seed-offset >= 0")
     if args.checkpoint:
@@ -86,7 +87,7 @@ def main() -> None:
         out.write_text(json.dumps(payload, indent=2) + "\n")
     report_dir = args.report or (out.with_name(f"{out.stem}_report") if out else None)
     if report_dir and not args.no_report:
-        gif_family = "oncoming" if "oncoming" in families else families[0]
+        gif_family = families[names.index("oncoming")] if "oncoming" in names else families[0]
         result = EvalResult(name, results, wall, out)
         print(f"report: {evaluation_report(result, report_dir, gif_family)}")
 

@@ -16,6 +16,7 @@ import argparse
 from envs import FAMILIES
 from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
+from rl_bridge.families import load_families
 from rl_bridge.report import build_report, load_result
 
 
@@ -37,7 +38,9 @@ def main() -> None:
     )
     gif.add_argument("--no-gif", action="store_true", help="write no episode GIF")
     parser.add_argument(
-        "--gif-family", default="oncoming", choices=FAMILIES, help="scenario family of the GIF"
+        "--gif-family",
+        default="oncoming",
+        help=f"family of the GIF: {', '.join(FAMILIES)} or a scenario YAML path",
     )
     parser.add_argument("--gif-seed", type=int, help="evaluation seed of the GIF (default: search)")
     parser.add_argument(
@@ -46,6 +49,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.gif_search < 1:
         raise ConfigError("--gif-search must be >= 1")
+    load_families([args.gif_family], "--gif-family")
     report = build_report(
         args.out,
         [load_result(p) for p in args.results],

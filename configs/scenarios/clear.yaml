@@ -3,6 +3,7 @@
 # lead (IDM) until it has passed. That car-following is what gives the demonstrations (and so the
 # anchors) plans at a slow lead's speed; waiting through a platoon stays out of distribution.
 name: clear
+role: demo
 route_length: 800.0
 time_limit: 60.0
 speed_limit: 25.0

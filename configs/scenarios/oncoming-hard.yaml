@@ -1,6 +1,7 @@
 # oncoming-hard (held out, never trained on): a denser and faster oncoming platoon, and timing
 # perturbations (the ego starts off the lane centre, with a heading error and a wider speed range).
 name: oncoming-hard
+role: held_out
 route_length: 800.0
 time_limit: 60.0
 speed_limit: 25.0

@@ -2,6 +2,7 @@
 # once; the gaps inside the platoon are too short for an overtake, so the right move is to wait
 # behind the lead (or abort) and pass after the platoon.
 name: oncoming
+role: train
 route_length: 800.0
 time_limit: 60.0
 speed_limit: 25.0

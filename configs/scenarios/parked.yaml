@@ -1,5 +1,6 @@
 # parked (in-distribution): a column of 2-4 parked vehicles to pass; oncoming traffic far away.
 name: parked
+role: demo
 route_length: 800.0
 time_limit: 50.0
 speed_limit: 25.0

@@ -28,9 +28,9 @@ from torchrl.objectives.value import GAE
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
-from envs import FAMILIES
 from envs.mixture import make_mixed_torchrl_env
 from envs.rollout import evaluate as evaluate_families
+from envs.scenario import ScenarioError, family_name, with_reward
 from envs.seeds import SEED_RANGES
 from rl_bridge import keys
 from rl_bridge.actor import ActorConfig, BridgeActor, ValueNet
@@ -45,6 +45,7 @@ from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset
 from rl_bridge.errors import CheckpointError, ConfigError, UserError
 from rl_bridge.evaluate import CheckpointPlanner, planner_from_state
+from rl_bridge.families import TRAINABLE, load_families
 from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.ppo_math import explained_variance
@@ -63,9 +64,12 @@ class CollectorError(UserError):
 @dataclass
 class TrainEnvConfig:
     families: list[str] = param(
-        ["oncoming", "clear", "parked"], "training families (oncoming-hard is held out)"
+        ["oncoming", "clear", "parked"], "training families, names or YAML paths (no held_out)"
     )
     weights: list[float] = param([0.6, 0.2, 0.2], "share of episodes of each family")
+    reward: dict[str, float] = param(
+        {}, "reward weights overriding every training family's (env.reward.collision=-20)"
+    )
     control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
     envs_per_worker: int = param(8, "envs each collector worker steps in series", ge=1)
 
@@ -104,7 +108,8 @@ class EvalConfig:
     episodes: int = param(50, "evaluation episodes per family", ge=1)
     families: list[str] = param(
         ["oncoming", "clear", "parked"],
-        "families evaluated during training (the held-out oncoming-hard is left to evaluate.py)",
+        "families evaluated during training (names or YAML paths; held-out ones are left to "
+        "evaluate.py, and only training families choose best.pt)",
     )
     workers: int = param(2, "evaluation worker processes", ge=1)
 
@@ -130,15 +135,14 @@ class FinetuneConfig:
 
 
 def check_config(cfg: FinetuneConfig) -> None:
-    for key, names in (("env.families", cfg.env.families), ("eval.families", cfg.eval.families)):
-        unknown = [f for f in names if f not in FAMILIES]
-        if unknown:
-            raise ConfigError(
-                f"config key '{key}': unknown families {unknown}; allowed: {', '.join(FAMILIES)}"
-            )
-    if "oncoming-hard" in cfg.env.families:
-        raise ConfigError("config key 'env.families': 'oncoming-hard' is held out of training")
-    if not set(cfg.eval.families) & set(cfg.env.families):
+    train = load_families(cfg.env.families, "env.families", roles=TRAINABLE)
+    load_families(cfg.eval.families, "eval.families")
+    try:
+        for scenario in train:
+            with_reward(scenario, cfg.env.reward)
+    except ScenarioError as exc:
+        raise ConfigError(f"config key 'env.reward': {exc}") from None
+    if not {family_name(f) for f in cfg.eval.families} & {s.name for s in train}:
         raise ConfigError(
             "config key 'eval.families': evaluate at least one training family "
             f"({', '.join(cfg.env.families)}); they choose best.pt"
@@ -164,7 +168,7 @@ def make_env(cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int) -> Env
         first = train.start + i * per_env + offset
         seeds = range(first, train.start + (i + 1) * per_env)
         return make_mixed_torchrl_env(
-            cfg.families, cfg.weights, seeds[0], cfg.control_steps, seeds[1:]
+            cfg.families, cfg.weights, seeds[0], cfg.control_steps, seeds[1:], reward=cfg.reward
         )
 
     fns = [
@@ -176,10 +180,11 @@ def make_env(cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int) -> Env
 def selection_score(results: dict[str, dict[str, float]], train_families: list[str]) -> float:
     """Mean evaluation success over the training families, which picks ``best.pt``.
 
-    Held-out families (oncoming-hard) are evaluated and logged but never choose the checkpoint,
+    Other evaluated families (held-out ones: oncoming-hard) are logged but never choose it,
     so their numbers stay a test of generalisation.
     """
-    picked = [results[f]["success_rate"] for f in train_families if f in results]
+    names = [family_name(f) for f in train_families]
+    picked = [results[f]["success_rate"] for f in names if f in results]
     return sum(picked) / len(picked)
 
 
@@ -233,8 +238,11 @@ def _batches(collector: MultiSyncCollector) -> Iterator[TensorDictBase]:
         yield batch
 
 
-def _log_batch(logger: TensorboardLogger, batch: TensorDictBase, step: int) -> None:
-    """Episode return and success per family from the episodes that ended in this batch."""
+def _log_batch(
+    logger: TensorboardLogger, batch: TensorDictBase, step: int, families: list[str]
+) -> None:
+    """Episode return and success per family (``families``: the mixture's, in its order, as
+    ``family_id`` counts them) from the episodes that ended in this batch."""
     done = batch.get(("next", keys.DONE)).reshape(-1)
     if not done.any():
         return
@@ -244,7 +252,7 @@ def _log_batch(logger: TensorboardLogger, batch: TensorDictBase, step: int) -> N
     logger.log_scalar("train/episode_return", ret.mean().item(), step)
     logger.log_scalar("train/success", success.mean().item(), step)
     logger.log_scalar("train/episodes", int(done.sum()), step)
-    for i, name in enumerate(FAMILIES):
+    for i, name in enumerate(map(family_name, families)):
         mask = family == i
         if mask.any():
             logger.log_scalar(f"train/success_{name}", success[mask].mean().item(), step)
@@ -357,7 +365,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             counters["frames"] += batch.numel()
             it, step = counters["iteration"], counters["frames"]
             collect_s = time.monotonic() - tick
-            _log_batch(logger, batch, step)
+            _log_batch(logger, batch, step, cfg.env.families)
             batch.set(
                 ("next", keys.REWARD), batch.get(("next", keys.REWARD)) * cfg.optim.reward_scale
             )
