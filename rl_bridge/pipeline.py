@@ -68,17 +68,66 @@ def stage_configs(
     return collect, pre, agg, ft
 
 
-def _evaluate(name: str, spec: str, factory, cfg: PipelineEvalConfig, out: Path) -> dict:
-    """Evaluate one planner (``spec``: a rule name or a checkpoint) into ``out/<name>.json``."""
-    path = out / f"{name}.json"
+def evaluate_planner(spec: str, cfg: PipelineEvalConfig, path: Path) -> dict:
+    """Evaluate one planner (``spec``: "expert" or a checkpoint) into ``path`` (a results JSON);
+    an existing file is the finished evaluation, read back instead of run again."""
     if path.is_file():
         return json.loads(path.read_text())["results"]
+    factory = expert_planner if spec == "expert" else functools.partial(CheckpointPlanner, spec)
     start = time.monotonic()
     results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
     payload = {"planner": spec, "wall_s": time.monotonic() - start, "results": results}
-    out.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(payload, indent=2) + "\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(payload, indent=2) + "\n")
+    tmp.replace(path)
     return results
+
+
+def stage_done(
+    name: str, cfg: CollectConfig | PretrainConfig | DaggerConfig | FinetuneConfig
+) -> bool:
+    """Whether a stage's output is complete (an interrupted one is resumed, not redone)."""
+    if name == "collect":
+        return (Path(cfg.out) / "meta.json").exists()
+    if name == "pretrain":
+        return finished(Path(cfg.out) / "checkpoints" / "last.pt", "epoch", cfg.optim.epochs)
+    if name == "dagger":
+        rounds = Path(cfg.out) / "rounds.json"
+        return (
+            final_checkpoint(cfg.out).exists()
+            and rounds.exists()
+            and len(json.loads(rounds.read_text())) == cfg.rounds
+        )
+    return finished(Path(cfg.out) / "checkpoints" / "last.pt", "frames", cfg.collector.total_frames)
+
+
+def run_stage(
+    name: str, cfg: CollectConfig | PretrainConfig | DaggerConfig | FinetuneConfig
+) -> None:
+    """Run a stage to completion, resuming its run directory if it was interrupted."""
+    if stage_done(name, cfg):
+        return
+    last = Path(cfg.out) / "checkpoints" / "last.pt"
+    if name == "collect":
+        collect_demos(cfg)
+    elif name == "pretrain":
+        pretrain(cfg, resume=last.exists())
+    elif name == "dagger":
+        dagger(cfg, resume=True)  # finished rounds are skipped
+    else:
+        finetune(cfg, resume=last.exists())
+
+
+def training_stages(
+    cfg: PipelineConfig, stages: tuple
+) -> list[tuple[str, CollectConfig | PretrainConfig | DaggerConfig | FinetuneConfig]]:
+    """(name, config) of the stages to run, in order; aggregation only with rounds."""
+    collect, pre, agg, ft = stages
+    out = [("collect", collect), ("pretrain", pre)]
+    if agg.rounds:
+        out.append(("dagger", agg))
+    return [*out, ("finetune", ft)]
 
 
 def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
@@ -86,7 +135,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     load_families(cfg.eval.families, "eval.families")
     run = Path(cfg.out)
     save_config(cfg, run)
-    collect_cfg, pre_cfg, agg_cfg, ft_cfg = stage_configs(cfg)
+    stages = stage_configs(cfg)
+    pre_cfg, ft_cfg = stages[1], stages[3]
     timings: dict[str, float] = {}
 
     def stage(name: str) -> float:
@@ -94,40 +144,17 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
         print(f"\n== {name} ==", flush=True)
         return timings[name]
 
-    stage("collect")
-    if not (Path(collect_cfg.out) / "meta.json").exists():
-        collect_demos(collect_cfg)
-    timings["collect"] = time.monotonic() - timings["collect"]
-
-    stage("pretrain")
-    pre_last = Path(pre_cfg.out) / "checkpoints" / "last.pt"
-    if not finished(pre_last, "epoch", pre_cfg.optim.epochs):
-        pretrain(pre_cfg, resume=pre_last.exists())
-    timings["pretrain"] = time.monotonic() - timings["pretrain"]
-
-    if agg_cfg.rounds:
-        stage("dagger")
-        dagger(agg_cfg, resume=True)  # finished rounds are skipped
-        timings["dagger"] = time.monotonic() - timings["dagger"]
-
-    stage("finetune")
-    ft_last = Path(ft_cfg.out) / "checkpoints" / "last.pt"
-    if not finished(ft_last, "frames", ft_cfg.collector.total_frames):
-        finetune(ft_cfg, resume=ft_last.exists())
-    timings["finetune"] = time.monotonic() - timings["finetune"]
+    for name, stage_cfg in training_stages(cfg, stages):
+        stage(name)
+        run_stage(name, stage_cfg)
+        timings[name] = time.monotonic() - timings[name]
 
     stage("evaluate")
     eval_dir = run / "eval"
     finetuned = str(Path(ft_cfg.out) / "checkpoints" / "best.pt")
     planners = {"expert": "expert", "pretrained": ft_cfg.init, "finetuned": finetuned}
     results = {
-        name: _evaluate(
-            name,
-            spec,
-            expert_planner if spec == "expert" else functools.partial(CheckpointPlanner, spec),
-            cfg.eval,
-            eval_dir,
-        )
+        name: evaluate_planner(spec, cfg.eval, eval_dir / f"{name}.json")
         for name, spec in planners.items()
     }
     timings["evaluate"] = time.monotonic() - timings["evaluate"]

@@ -6,7 +6,8 @@
 Tables come from the results JSONs (scripts/evaluate.py --out), learning curves from each run's
 tensorboard/ directory, and the GIF replays the evaluated planners (or --gif's) on one evaluation
 seed of --gif-family with their plans drawn: by default the first of --gif-search seeds on which
-their outcomes differ.
+their outcomes differ. ``--sweep DIR`` instead aggregates a sweep's finished runs (means over
+seeds with 95 % intervals, per-seed values, cost, curves with bands; rl_bridge/report/sweep.py).
 """
 
 from __future__ import annotations
@@ -18,17 +19,20 @@ from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
 from rl_bridge.families import load_families
 from rl_bridge.report import build_report, load_result
+from rl_bridge.report.sweep import write_sweep_report
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--results", nargs="+", required=True, help="results JSONs of scripts/evaluate.py --out"
-    )
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--results", nargs="+", help="results JSONs of scripts/evaluate.py --out")
+    source.add_argument("--sweep", help="a sweep directory: aggregate its finished runs")
     parser.add_argument("--runs", nargs="*", default=[], help="run directories to draw curves of")
-    parser.add_argument("--out", required=True, help="report directory (created)")
+    parser.add_argument(
+        "--out", help="report directory (created; default with --sweep: SWEEP/report)"
+    )
     gif = parser.add_mutually_exclusive_group()
     gif.add_argument(
         "--gif",
@@ -47,6 +51,11 @@ def main() -> None:
         "--gif-search", type=int, default=10, help="evaluation seeds searched for the GIF's seed"
     )
     args = parser.parse_args()
+    if args.sweep:
+        print(f"report: {write_sweep_report(args.sweep, args.out)}")
+        return
+    if not args.out:
+        raise ConfigError("--out: name the report directory")
     if args.gif_search < 1:
         raise ConfigError("--gif-search must be >= 1")
     load_families([args.gif_family], "--gif-family")

@@ -80,7 +80,12 @@ def test_seeds_stay_in_the_demo_range_and_off_the_demonstrations(demos, planner,
 
 def test_only_demonstrated_families(demos, planner, tmp_path):
     cfg = _cfg(demos, planner, tmp_path / "run", "families=[clear,oncoming]")
-    with pytest.raises(ConfigError, match=r"'families'.*\['oncoming'\].*clear, parked"):
+    with pytest.raises(ConfigError, match=r"'families'.*'oncoming' has role train"):
+        dagger(cfg)
+    other = tmp_path / "other-demo.yaml"  # a demo family, but not one of these demonstrations
+    other.write_text("role: demo\n")
+    cfg = _cfg(demos, planner, tmp_path / "run2", f"families=[clear,{other}]")
+    with pytest.raises(ConfigError, match=r"'families'.*not demonstrated.*clear, parked"):
         dagger(cfg)
 
 

@@ -560,7 +560,7 @@ BAD_INPUTS: dict[str, tuple[tuple[str, ...], str]] = {
     "unknown scenario (finetune)": ((*_FT, "init={ckpt}", "env.families=[nope]"), "nope"),
     "held-out scenario in training": (
         (*_FT, "init={ckpt}", "env.families=[oncoming-hard]", "env.weights=[1.0]"),
-        "held out",
+        "role held_out",
     ),
     "no training family evaluated": (
         (*_FT, "init={ckpt}", "eval.families=[oncoming-hard]"),

@@ -1,0 +1,268 @@
+"""A sweep: named variants (dotted overrides of the pipeline's stage configs) x seeds.
+
+Every (variant, seed) is one run, ``out/runs/<variant>/seed_<s>/``: its resolved pipeline config
+(``config.yaml``) and ``run.json`` (the stage directories it used, their wall times, the plans
+fine-tuning used, and the evaluation JSONs). The stages themselves live under
+``out/stages/<stage>/<key>/``, keyed by a hash of the stage's config (paths left out) and of the
+stages upstream, so a stage whose config is identical is run once and shared: one demonstration
+set and one pretraining per seed serve every fine-tuning variant that starts from them.
+Re-running skips finished stages and runs, and resumes an interrupted one where it stopped.
+A seed sets the seed of every stage (the demonstrations' frame filter, pretraining, aggregation,
+fine-tuning); evaluation seeds are the same for every run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from envs import FAMILIES
+from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.config import load_config, param, save_config, to_dict
+from rl_bridge.dagger import final_checkpoint
+from rl_bridge.errors import ConfigError
+from rl_bridge.families import load_families
+from rl_bridge.pipeline import (
+    PipelineConfig,
+    PipelineEvalConfig,
+    evaluate_planner,
+    run_stage,
+    stage_done,
+    training_stages,
+)
+
+# Keys that only say where a stage reads or writes: they never make two stages different.
+PATH_KEYS = ("out", "data", "init", "aggregate")
+SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
+
+
+@dataclass
+class SweepEvalConfig:
+    episodes: int = param(200, "evaluation episodes per family and run", ge=1)
+    families: list[str] = param(list(FAMILIES), "families evaluated (names or YAML paths)")
+    workers: int = param(2, "evaluation worker processes", ge=1)
+
+
+@dataclass
+class SweepConfig:
+    out: str = param("runs/sweeps/sweep", "sweep directory (runs/ and stages/ inside)")
+    pipeline: str | None = param(None, "pipeline YAML every run starts from (null: defaults)")
+    overrides: list[str] = param([], "dotted overrides applied to every run (key=value)")
+    variants: dict[str, list[str]] = param(
+        {}, "variant name -> its dotted overrides (key=value); at least one"
+    )
+    seeds: list[int] = param([0, 1, 2], "seeds; each variant runs once per seed")
+    eval: SweepEvalConfig = field(default_factory=SweepEvalConfig)
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    key: str
+    cfg: Any
+
+    @property
+    def out(self) -> Path:
+        return Path(self.cfg.out)
+
+
+@dataclass
+class Run:
+    variant: str
+    seed: int
+    directory: Path
+    config: PipelineConfig
+    stages: list[Stage]
+    evals: dict[str, tuple[str, Path]]  # planner name -> (checkpoint, results JSON)
+
+    @property
+    def label(self) -> str:
+        return f"{self.variant} seed {self.seed}"
+
+
+def _digest(*parts: Any) -> str:
+    text = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def _stage_key(cfg: Any, upstream: str) -> str:
+    content = {k: v for k, v in to_dict(cfg).items() if k not in PATH_KEYS}
+    return _digest(content, upstream)
+
+
+def run_config(cfg: SweepConfig, variant: str, seed: int) -> PipelineConfig:
+    """The pipeline config of one run: base <- sweep overrides <- variant <- seed."""
+    seeds = [f"{stage}.seed={seed}" for stage in SEEDED_STAGES]
+    try:
+        return load_config(
+            PipelineConfig, cfg.pipeline, [*cfg.overrides, *cfg.variants[variant], *seeds]
+        )
+    except ConfigError as exc:
+        raise ConfigError(f"variant {variant!r}: {exc}") from None
+
+
+def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
+    """Where each stage of a run lives: a directory per distinct stage config."""
+    pipe = run_config(cfg, variant, seed)
+    root = Path(cfg.out)
+    collect = pipe.collect
+    k_collect = _stage_key(collect, "")
+    collect = replace(collect, out=str(root / "stages" / "collect" / k_collect))
+    pre = pipe.pretrain
+    k_pre = _stage_key(pre, k_collect)
+    pre = replace(pre, data=collect.out, out=str(root / "stages" / "pretrain" / k_pre))
+    imitation, k_imitation = Path(pre.out) / "checkpoints" / "best.pt", k_pre
+    agg = pipe.dagger
+    if agg.rounds:
+        k_imitation = _stage_key(agg, k_pre)
+        agg = replace(
+            agg,
+            data=collect.out,
+            init=str(imitation),
+            out=str(root / "stages" / "dagger" / k_imitation),
+        )
+        imitation = final_checkpoint(agg.out)
+    ft = pipe.finetune
+    k_ft = _stage_key(ft, k_imitation)
+    ft = replace(
+        ft, init=str(imitation), data=collect.out, out=str(root / "stages" / "finetune" / k_ft)
+    )
+    stages = [
+        Stage(name, key, stage_cfg)
+        for (name, stage_cfg), key in zip(
+            training_stages(pipe, (collect, pre, agg, ft)),
+            [k_collect, k_pre, *([k_imitation] if agg.rounds else []), k_ft],
+            strict=True,
+        )
+    ]
+    k_eval = _digest(to_dict(cfg.eval))
+    finetuned = Path(ft.out) / "checkpoints" / "best.pt"
+    evals = {
+        "pretrained": (str(imitation), root / "stages" / "eval" / f"{k_imitation}-{k_eval}.json"),
+        "finetuned": (str(finetuned), root / "stages" / "eval" / f"{k_ft}-{k_eval}.json"),
+    }
+    directory = root / "runs" / variant / f"seed_{seed}"
+    return Run(variant, seed, directory, pipe, stages, evals)
+
+
+def plan_sweep(cfg: SweepConfig) -> list[Run]:
+    """Every run of the sweep, variants in the config's order, then seeds; checks the config."""
+    if not cfg.variants:
+        raise ConfigError("config key 'variants': name at least one variant")
+    if not cfg.seeds or len(set(cfg.seeds)) != len(cfg.seeds):
+        raise ConfigError(f"config key 'seeds': need distinct seeds, got {cfg.seeds}")
+    bad = [v for v in cfg.variants if not v or "/" in v or v.startswith(".")]
+    if bad:
+        raise ConfigError(f"config key 'variants': {bad} cannot name a directory")
+    load_families(cfg.eval.families, "eval.families")
+    return [plan_run(cfg, v, s) for v in cfg.variants for s in cfg.seeds]
+
+
+def _pending(runs: list[Run]) -> list[tuple[Run, str, str]]:
+    """(run, stage name, stage key) still to do, shared stages counted once; evaluations too."""
+    seen, todo = set(), []
+    for run in runs:
+        for stage in run.stages:
+            if stage.key not in seen and not stage_done(stage.name, stage.cfg):
+                todo.append((run, stage.name, stage.key))
+            seen.add(stage.key)
+        for name, (_, path) in run.evals.items():
+            if path not in seen and not path.is_file():
+                todo.append((run, "evaluate", name))
+            seen.add(path)
+    return todo
+
+
+class Timings:
+    """Measured wall time of every stage the sweep ran (``out/timings.json``), for the ETA."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.data: dict[str, list[float]] = json.loads(path.read_text()) if path.is_file() else {}
+
+    def add(self, stage: str, seconds: float) -> None:
+        self.data.setdefault(stage, []).append(seconds)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path.write_text(json.dumps(self.data, indent=2) + "\n")
+
+    def eta(self, todo: list[tuple[Run, str, str]]) -> str:
+        """Remaining time from the mean of each stage's measured times ("?" before any)."""
+        total, unknown = 0.0, 0
+        for _, stage, _ in todo:
+            times = self.data.get(stage)
+            if times:
+                total += sum(times) / len(times)
+            else:
+                unknown += 1
+        text = f"{total / 60:.0f} min" if total else ""
+        if unknown:
+            text += f"{' + ' if text else ''}{unknown} stage(s) not timed yet"
+        return text or "0 min"
+
+
+def _fine_tuning_plans(stage: Stage) -> int | None:
+    last = stage.out / "checkpoints" / "last.pt"
+    return int(load_checkpoint(last).counters["frames"]) if last.exists() else None
+
+
+def _write_manifest(run: Run, times: dict[str, float | None]) -> None:
+    save_config(run.config, run.directory)
+    ft = next(s for s in run.stages if s.name == "finetune")
+    manifest = {
+        "variant": run.variant,
+        "seed": run.seed,
+        "stages": {s.name: {"dir": str(s.out), "key": s.key} for s in run.stages},
+        "stage_wall_s": times,
+        "finetune_plans": _fine_tuning_plans(ft),
+        "eval": {name: str(path) for name, (_, path) in run.evals.items()},
+        "done": all(path.is_file() for _, path in run.evals.values()),
+    }
+    run.directory.mkdir(parents=True, exist_ok=True)
+    (run.directory / "run.json").write_text(json.dumps(manifest, indent=2) + "\n")
+
+
+def _stage_times(stage: Stage) -> float | None:
+    """The wall time of the session that finished a stage (shared stages: counted in every run
+    that uses them; the sweep's own total counts each once); None if it ran outside the sweep."""
+    meta = stage.out / "wall_s.json"
+    return json.loads(meta.read_text())["wall_s"] if meta.is_file() else None
+
+
+def run_sweep(
+    cfg: SweepConfig,
+    runner: Callable[[str, Any], None] = run_stage,
+    log: Callable[[str], None] = lambda line: print(line, flush=True),
+) -> list[Run]:
+    """Run (or continue) every run one after the other; returns the runs."""
+    runs = plan_sweep(cfg)
+    root = Path(cfg.out)
+    save_config(cfg, root)
+    timings = Timings(root / "timings.json")
+    for i, run in enumerate(runs, 1):
+        for stage in run.stages:
+            if stage_done(stage.name, stage.cfg):
+                continue
+            log(
+                f"[{i}/{len(runs)}] {run.label}: {stage.name} ({stage.out.name}); "
+                f"sweep ETA {timings.eta(_pending(runs))}"
+            )
+            tick = time.monotonic()
+            runner(stage.name, stage.cfg)
+            seconds = time.monotonic() - tick
+            timings.add(stage.name, seconds)
+            (stage.out / "wall_s.json").write_text(json.dumps({"wall_s": seconds}) + "\n")
+        for name, (spec, path) in run.evals.items():
+            if path.is_file():
+                continue
+            log(f"[{i}/{len(runs)}] {run.label}: evaluate {name}")
+            tick = time.monotonic()
+            evaluate_planner(spec, PipelineEvalConfig(**to_dict(cfg.eval)), path)
+            timings.add("evaluate", time.monotonic() - tick)
+        _write_manifest(run, {s.name: _stage_times(s) for s in run.stages})
+        log(f"[{i}/{len(runs)}] {run.label}: done")
+    return runs

@@ -1,0 +1,125 @@
+"""The sweep runner on the tiny sweep (2 variants x 2 seeds): shared stages, resuming after an
+interruption, and an aggregate that matches the per-run results."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.config import load_config
+from rl_bridge.errors import ConfigError
+from rl_bridge.pipeline import run_stage
+from rl_bridge.report.sweep import aggregate_runs, bootstrap_interval, load_runs, write_sweep_report
+from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "configs" / "sweeps" / "tiny.yaml"
+
+
+def _cfg(out: Path, *overrides: str) -> SweepConfig:
+    return load_config(SweepConfig, TINY, [f"out={out}", *overrides])
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> tuple[Path, list[tuple[str, str]]]:
+    """The tiny sweep, interrupted in its first fine-tuning (after one of its two iterations),
+    then run again; returns its directory and the stages the second pass ran."""
+    out = tmp_path_factory.mktemp("sweep")
+    cfg = _cfg(out)
+
+    def interrupting(name, stage_cfg):
+        if name == "finetune":
+            half = replace(stage_cfg.collector, total_frames=stage_cfg.collector.frames_per_batch)
+            run_stage(name, replace(stage_cfg, collector=half))
+            raise KeyboardInterrupt
+        run_stage(name, stage_cfg)
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(cfg, runner=interrupting, log=lambda line: None)
+    ran = []
+
+    def recording(name, stage_cfg):
+        ran.append((name, Path(stage_cfg.out).name))
+        run_stage(name, stage_cfg)
+
+    run_sweep(cfg, runner=recording, log=lambda line: None)
+    return out, ran
+
+
+def test_stages_with_one_config_run_once(sweep):
+    out, _ = sweep
+    stages = {p.name: len(list(p.iterdir())) for p in (out / "stages").iterdir()}
+    # 2 seeds: 2 demonstration sets and 2 pretrainings serve both variants; 4 fine-tunings;
+    # evaluations: 2 pretrained + 4 fine-tuned planners
+    assert stages == {"collect": 2, "pretrain": 2, "finetune": 4, "eval": 6}
+    runs = {(r.variant, r.seed): r for r in plan_sweep(_cfg(out))}
+    for seed in (0, 1):
+        a, b = runs[("il1", seed)], runs[("il0", seed)]
+        assert [s.key for s in a.stages[:2]] == [s.key for s in b.stages[:2]]
+        assert a.stages[2].key != b.stages[2].key
+    assert runs[("il1", 0)].stages[0].key != runs[("il1", 1)].stages[0].key
+
+
+def test_rerun_resumes_the_interrupted_stage_and_skips_finished_ones(sweep):
+    out, ran = sweep
+    # run 1 (seed 0) stopped in fine-tuning: its demos and pretraining are not redone, seed 1's
+    # are run once for both variants
+    names = [name for name, _ in ran]
+    assert names == ["finetune", "collect", "pretrain", "finetune", "finetune", "finetune"]
+    first = plan_sweep(_cfg(out))[0]
+    assert ran[0][1] == first.stages[-1].key and ran[1][1] != first.stages[0].key
+    first_ft = first.stages[-1]
+    ckpt = load_checkpoint(first_ft.out / "checkpoints" / "last.pt")
+    assert ckpt.counters == {"iteration": 2, "frames": 64}  # one more iteration, not a restart
+    ran.clear()
+    run_sweep(_cfg(out), runner=lambda n, c: ran.append(n), log=lambda line: None)
+    assert ran == []  # a finished sweep runs nothing
+
+
+def test_every_run_has_a_manifest_and_the_aggregate_matches_it(sweep):
+    out, _ = sweep
+    report = write_sweep_report(out)
+    agg = json.loads((out / "report" / "results.json").read_text())
+    assert agg == aggregate_runs(load_runs(out))
+    assert list(agg) == ["il1", "il0"]
+    for variant, v in agg.items():
+        assert v["seeds"] == [0, 1] and v["finetune_plans"] == 64
+        for seed in (0, 1):
+            run_dir = out / "runs" / variant / f"seed_{seed}"
+            manifest = json.loads((run_dir / "run.json").read_text())
+            for planner, path in manifest["eval"].items():
+                results = json.loads(Path(path).read_text())["results"]
+                for family, summary in results.items():
+                    cell = v["planners"][planner][family]
+                    assert cell["success_rate"]["per_seed"][str(seed)] == summary["success_rate"]
+                    assert cell["episodes_per_seed"] == [2, 2]
+        cell = v["planners"]["finetuned"]["clear"]["driving_score"]
+        assert cell["mean"] == pytest.approx(np.mean(list(cell["per_seed"].values())))
+    text = report.read_text()
+    assert "| clear | il0 | finetuned |" in text and "h of wall time" in text
+    assert (out / "report" / "curves.png").is_file()
+
+
+def test_bootstrap_interval_matches_the_binomial_error_of_one_seed():
+    rng = np.random.default_rng(1)
+    lo, hi = bootstrap_interval([50.0], [200], rng)
+    half = 1.96 * 100 * np.sqrt(0.25 / 200)  # normal approximation, 6.9 points
+    assert lo == pytest.approx(50 - half, abs=1.0) and hi == pytest.approx(50 + half, abs=1.0)
+    lo, hi = bootstrap_interval([90.0, 90.0, 90.0], None, rng)
+    assert lo == hi == 90.0  # seeds only: identical seeds leave no spread
+    lo, hi = bootstrap_interval([80.0, 90.0, 100.0], None, rng)
+    assert 80.0 <= lo < 90.0 < hi <= 100.0
+
+
+def test_bad_sweeps_are_refused(tmp_path):
+    with pytest.raises(ConfigError, match="'variants'"):
+        plan_sweep(load_config(SweepConfig, None, [f"out={tmp_path}"]))
+    with pytest.raises(ConfigError, match=r"variant 'bad'.*finetune\.loss\.il_cof"):
+        plan_sweep(_cfg(tmp_path, "variants={bad: [finetune.loss.il_cof=0]}"))
+    with pytest.raises(ConfigError, match="'seeds'"):
+        plan_sweep(_cfg(tmp_path, "seeds=[1,1]"))
