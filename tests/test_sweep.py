@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import load_config
@@ -123,3 +124,17 @@ def test_bad_sweeps_are_refused(tmp_path):
         plan_sweep(_cfg(tmp_path, "variants={bad: [finetune.loss.il_cof=0]}"))
     with pytest.raises(ConfigError, match="'seeds'"):
         plan_sweep(_cfg(tmp_path, "seeds=[1,1]"))
+
+
+def test_a_seed_means_a_run(sweep, tmp_path):
+    """The same fine-tuning config and seed, run again, ends with identical weights."""
+    out, _ = sweep
+    stage = next(r for r in plan_sweep(_cfg(out)) if r.label == "il0 seed 1").stages[-1]
+    assert stage.cfg.seed == 1
+    run_stage("finetune", replace(stage.cfg, out=str(tmp_path / "again")))
+    a = load_checkpoint(stage.out / "checkpoints" / "last.pt").model
+    b = load_checkpoint(tmp_path / "again" / "checkpoints" / "last.pt").model
+    for net in ("planner", "critic"):
+        assert a[net].keys() == b[net].keys()
+        for key in a[net]:
+            assert torch.equal(a[net][key], b[net][key]), (net, key)

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
@@ -154,11 +155,20 @@ def check_config(cfg: FinetuneConfig) -> None:
         )
 
 
-def make_env(cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int) -> EnvBase:
+def make_env(
+    cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int, start_frames: int = 0
+) -> EnvBase:
     """Worker `worker`'s envs, stepped in series so the policy plans for all of them in one batch
     (a plan costs about the same at batch 1 and batch 8); each env has its own slice of the
     RL-training seeds, and episode returns are summed (``episode_reward``).
+
+    It runs in the worker process and seeds that process's torch generator, from which the
+    policy samples anchors and bridge noise, so the same config and seed give the same run. A run
+    resumed at ``start_frames`` reseeds from that count: it is reproducible, but it is not
+    bit-identical to the same run left uninterrupted (nor are its envs mid-episode).
     """
+    state = np.random.SeedSequence([seed, worker, start_frames]).generate_state(1)
+    torch.manual_seed(int(state[0]))
     train = SEED_RANGES["rl_train"]
     n_envs = n_workers * cfg.envs_per_worker
     per_env = len(train) // n_envs
@@ -344,7 +354,10 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
 
     n = cfg.collector.workers
     collector = MultiSyncCollector(
-        [functools.partial(make_env, cfg.env, w, cfg.seed, n) for w in range(n)],
+        [
+            functools.partial(make_env, cfg.env, w, cfg.seed, n, counters["frames"])
+            for w in range(n)
+        ],
         actor,
         frames_per_batch=cfg.collector.frames_per_batch,
         total_frames=max(cfg.collector.total_frames - counters["frames"], 1),
