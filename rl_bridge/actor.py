@@ -31,7 +31,7 @@ from rl_bridge import keys
 from rl_bridge.bridge import bridge_step, transition_log_prob
 from rl_bridge.config import param
 from rl_bridge.errors import ConfigError
-from rl_bridge.nets import Critic
+from rl_bridge.nets import Critic, NetConfig
 from rl_bridge.policy import BridgePlanner
 
 
@@ -161,15 +161,15 @@ class BridgeActor(TensorDictModuleBase):
 
 
 class ValueNet(nn.Module):
-    """A separate critic V(s): its own scene encoder (initialised from the planner's) and head.
+    """A separate critic V(s): its own scene encoder (a copy of the policy's) and head.
 
-    Separate so that value-loss gradients never move the features the planner plans with.
+    Separate so that value-loss gradients never move the features the policy plans with.
     """
 
-    def __init__(self, planner: BridgePlanner) -> None:
+    def __init__(self, encoder: nn.Module, net: NetConfig) -> None:
         super().__init__()
-        self.encoder = copy.deepcopy(planner.encoder).requires_grad_(True)
-        self.head = Critic(planner.cfg.net)
+        self.encoder = copy.deepcopy(encoder).requires_grad_(True)
+        self.head = Critic(net)
 
     def forward(self, obs: Tensor) -> Tensor:
         """obs (..., N, F) -> values (..., 1), torchrl's shape for state values."""

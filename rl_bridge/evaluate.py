@@ -1,7 +1,8 @@
 """Loading a planner from any rl-bridge checkpoint, and running it in the envs' evaluation.
 
-Pretraining and fine-tuning checkpoints load into the same `BridgeActor`; evaluation runs it
-deterministically (classifier argmax, eta = 0), so `scripts/evaluate.py --checkpoint` evaluates
+Pretraining and fine-tuning checkpoints load into the same `BridgeActor` (the Gaussian
+baseline's into its `GaussianPolicy`); evaluation runs it deterministically (classifier argmax,
+eta = 0; the Gaussian's median plan), so `scripts/evaluate.py --checkpoint` evaluates
 exactly the weights and procedure that training evaluated.
 """
 
@@ -16,6 +17,8 @@ from rl_bridge.actor import ActorConfig, BridgeActor
 from rl_bridge.checkpoint import Checkpoint, load_checkpoint
 from rl_bridge.config import from_dict
 from rl_bridge.errors import CheckpointError, ConfigError
+from rl_bridge.gaussian import GaussianConfig, GaussianPolicy
+from rl_bridge.nets import NetConfig
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 
 
@@ -31,13 +34,21 @@ def planner_from_state(cfg: PlannerConfig, state: dict, path: Path | str) -> Bri
         ) from None
 
 
-def actor_from_checkpoint(ckpt: Checkpoint, path: Path | str) -> BridgeActor:
-    """The actor a checkpoint describes: a pretrained planner, or a fine-tuned one."""
+def actor_from_checkpoint(ckpt: Checkpoint, path: Path | str) -> BridgeActor | GaussianPolicy:
+    """The actor a checkpoint describes: a pretrained planner, a fine-tuned one, or a fine-tuned
+    Gaussian baseline; each plans with ``act(obs, stochastic)``."""
     try:
         if ckpt.kind == "pretrain":
             planner_cfg = from_dict(PlannerConfig, ckpt.config["planner"])
             planner = planner_from_state(planner_cfg, ckpt.model, path)
             return BridgeActor(planner, ActorConfig(finetune_steps=None))
+        if ckpt.kind == "finetune" and ckpt.extra.get("policy") == "gaussian":
+            policy = GaussianPolicy(
+                from_dict(NetConfig, ckpt.extra["net_config"]),
+                from_dict(GaussianConfig, ckpt.extra["gaussian_config"]),
+            )
+            policy.load_state_dict(ckpt.model["gaussian"])
+            return policy
         if ckpt.kind == "finetune":
             planner_cfg = from_dict(PlannerConfig, ckpt.extra["planner_config"])
             actor_cfg = from_dict(ActorConfig, ckpt.config["actor"])
@@ -46,12 +57,15 @@ def actor_from_checkpoint(ckpt: Checkpoint, path: Path | str) -> BridgeActor:
             if "reference" in ckpt.model:
                 reference = planner_from_state(planner_cfg, ckpt.model["reference"], path)
             return BridgeActor(planner, actor_cfg, reference)
+    except RuntimeError as exc:  # a Gaussian state that does not fit its config
+        reason = str(exc).splitlines()[0]
+        raise CheckpointError(f"checkpoint {path} does not match its config: {reason}") from None
     except (KeyError, ConfigError) as exc:
         raise CheckpointError(f"checkpoint {path} lacks or mangles its config: {exc}") from None
     raise CheckpointError(f"checkpoint {path} is of kind '{ckpt.kind}', not a planner")
 
 
-def load_actor(path: str | Path) -> BridgeActor:
+def load_actor(path: str | Path) -> BridgeActor | GaussianPolicy:
     return actor_from_checkpoint(load_checkpoint(path), path)
 
 

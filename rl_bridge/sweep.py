@@ -146,6 +146,8 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
         "pretrained": (str(imitation), root / "stages" / "eval" / f"{k_imitation}-{k_eval}.json"),
         "finetuned": (str(finetuned), root / "stages" / "eval" / f"{k_ft}-{k_eval}.json"),
     }
+    if ft.policy != "bridge":  # a Gaussian baseline does not start from the imitation planner
+        del evals["pretrained"]
     directory = root / "runs" / variant / f"seed_{seed}"
     return Run(variant, seed, directory, pipe, stages, evals)
 

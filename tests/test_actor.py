@@ -87,7 +87,9 @@ def test_deterministic_actor_is_the_pretrained_planner():
 
 def _loss(actor: BridgeActor, **cfg) -> BridgePPOLoss:
     critic = TensorDictModule(
-        ValueNet(actor.planner), in_keys=[keys.OBSERVATION], out_keys=[keys.VALUE]
+        ValueNet(actor.planner.encoder, actor.planner.cfg.net),
+        in_keys=[keys.OBSERVATION],
+        out_keys=[keys.VALUE],
     )
     demo = TensorDict({keys.OBSERVATION: _obs(8), "expert_plan": torch.randn(8, 21)}, [8])
     return BridgePPOLoss(actor, critic, PPOLossConfig(**cfg), lambda: demo)

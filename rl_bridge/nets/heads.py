@@ -55,6 +55,13 @@ class AnchorClassifier(nn.Module):
         return self.score(self.norm(h)).squeeze(-1)
 
 
+def pooled_scene(scene: Scene) -> Tensor:
+    """(B, 2 d): the ego token beside the mean of the present vehicles' tokens."""
+    others = scene.mask[:, 1:].unsqueeze(-1).to(scene.tokens.dtype)
+    pooled = (scene.tokens[:, 1:] * others).sum(1) / others.sum(1).clamp_min(1.0)
+    return torch.cat([scene.tokens[:, 0], pooled], dim=-1)
+
+
 class Critic(nn.Module):
     """State value V(z) from the ego token and the mean of the present vehicles' tokens."""
 
@@ -70,6 +77,4 @@ class Critic(nn.Module):
 
     def forward(self, scene: Scene) -> Tensor:
         """scene of B -> values (B,)."""
-        others = scene.mask[:, 1:].unsqueeze(-1).to(scene.tokens.dtype)
-        pooled = (scene.tokens[:, 1:] * others).sum(1) / others.sum(1).clamp_min(1.0)
-        return self.mlp(torch.cat([scene.tokens[:, 0], pooled], dim=-1)).squeeze(-1)
+        return self.mlp(pooled_scene(scene)).squeeze(-1)

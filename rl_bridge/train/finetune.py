@@ -14,17 +14,20 @@ from __future__ import annotations
 
 import functools
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torch import nn
 from torchrl.collectors import MultiSyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.envs import EnvBase, RewardSum, SerialEnv, TransformedEnv
+from torchrl.objectives import LossModule
 from torchrl.objectives.value import GAE
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
@@ -47,7 +50,15 @@ from rl_bridge.data import DemoDataset
 from rl_bridge.errors import CheckpointError, ConfigError, UserError
 from rl_bridge.evaluate import CheckpointPlanner, planner_from_state
 from rl_bridge.families import TRAINABLE, load_families
+from rl_bridge.gaussian import (
+    GaussianConfig,
+    GaussianPolicy,
+    GaussianPPOLoss,
+    behaviour_cloning,
+    make_actor,
+)
 from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
+from rl_bridge.nets import NetConfig
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
@@ -127,7 +138,14 @@ class FinetuneConfig:
         "wait, so 2 uses both cores of a 2-core CPU; set 1 when another job shares the CPU",
         ge=1,
     )
+    policy: str = param(
+        "bridge",
+        "the policy PPO trains: the pretrained bridge planner, or the Gaussian baseline "
+        "(init's encoder architecture, new weights; rl_bridge/gaussian.py)",
+        choices=["bridge", "gaussian"],
+    )
     actor: ActorConfig = field(default_factory=ActorConfig)
+    gaussian: GaussianConfig = field(default_factory=GaussianConfig)
     loss: PPOLossConfig = field(default_factory=PPOLossConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     env: TrainEnvConfig = field(default_factory=TrainEnvConfig)
@@ -271,6 +289,123 @@ def _log_batch(
         logger.log_scalar(f"reward_terms/{term}", value.item(), step)
 
 
+@dataclass
+class PolicyKit:
+    """What the PPO loop needs of a policy, whichever it is: the collector's actor, the critic,
+    the loss, the policy's parameters and optimiser, and its part of a checkpoint."""
+
+    actor: TensorDictModuleBase
+    critic: TensorDictModule
+    loss: LossModule
+    parameters: list[nn.Parameter]
+    optimizer: torch.optim.Optimizer
+    state: Callable[[], dict[str, dict]]
+    load: Callable[[dict[str, dict]], None]
+    extra: dict[str, Any]
+    bc_losses: list[float] = field(default_factory=list)
+
+
+def _critic(encoder: nn.Module, net: NetConfig) -> TensorDictModule:
+    return TensorDictModule(
+        ValueNet(encoder, net), in_keys=[keys.OBSERVATION], out_keys=[keys.VALUE]
+    )
+
+
+def _demos(
+    cfg: FinetuneConfig, init_data: str | None, net: NetConfig, needed: bool
+) -> _DemoSampler | None:
+    """Demonstrations for the IL term (and behaviour cloning): ``data``, else init's dataset."""
+    if not needed:
+        return None
+    data = cfg.data or init_data
+    if data is None:
+        raise ConfigError("config key 'data': the IL term needs demonstrations; set data=DIR")
+    return _DemoSampler(data, cfg.optim.demo_batch, (net.n_tokens, net.n_features))
+
+
+def _bridge_kit(cfg: FinetuneConfig, planner_cfg: PlannerConfig, state: dict, data) -> PolicyKit:
+    planner = planner_from_state(planner_cfg, state, cfg.init)
+    actor = BridgeActor(planner, cfg.actor)  # holds a frozen copy if not all steps are tuned
+    critic = _critic(planner.encoder, planner_cfg.net)
+    demos = _demos(cfg, data, planner_cfg.net, cfg.loss.il_coef > 0)
+
+    def model_state() -> dict[str, dict]:
+        model = {"planner": planner.state_dict()}
+        if actor.reference is not None:
+            model["reference"] = actor.reference.state_dict()
+        return model
+
+    def load(model: dict[str, dict]) -> None:
+        planner.load_state_dict(model["planner"])
+        critic.module.load_state_dict(model["critic"])
+
+    return PolicyKit(
+        actor,
+        critic,
+        BridgePPOLoss(actor, critic, cfg.loss, demos),
+        list(planner.parameters()),
+        _actor_optimizer(planner, cfg.optim),
+        model_state,
+        load,
+        {"planner_config": to_dict(planner_cfg)},
+    )
+
+
+def _gaussian_kit(cfg: FinetuneConfig, net: NetConfig, data, resume: bool) -> PolicyKit:
+    g = cfg.gaussian
+    policy = GaussianPolicy(net, g)
+    bc_losses = []
+    if g.bc_epochs and not resume:
+        frames = _demos(cfg, data, net, True).frames.select(keys.OBSERVATION, "expert_plan")
+        generator = torch.Generator().manual_seed(cfg.seed)
+        bar = tqdm(total=g.bc_epochs, desc="behaviour cloning", unit="epoch")
+        for epoch_loss in behaviour_cloning(policy, frames, g, generator):
+            bc_losses.append(epoch_loss)
+            bar.update(1)
+            bar.set_postfix(loss=f"{epoch_loss:.4f}")
+        bar.close()
+    actor = make_actor(policy)
+    critic = _critic(policy.encoder, net)
+    demos = _demos(cfg, data, net, cfg.loss.il_coef > 0)
+    loss = GaussianPPOLoss(
+        actor,
+        critic,
+        policy,
+        g.clip,
+        cfg.loss.entropy_coef,
+        cfg.loss.value_coef,
+        cfg.loss.il_coef,
+        cfg.loss.normalize_advantage,
+        demos,
+    )
+
+    def load(model: dict[str, dict]) -> None:
+        policy.load_state_dict(model["gaussian"])
+        critic.module.load_state_dict(model["critic"])
+
+    return PolicyKit(
+        actor,
+        critic,
+        loss,
+        list(policy.parameters()),
+        torch.optim.AdamW(policy.parameters(), lr=g.lr, weight_decay=0.0),
+        lambda: {"gaussian": policy.state_dict()},
+        load,
+        {"policy": "gaussian", "net_config": to_dict(net), "gaussian_config": to_dict(g)},
+        bc_losses,
+    )
+
+
+def build_policy(cfg: FinetuneConfig, resume: bool = False) -> PolicyKit:
+    """The policy of ``cfg.policy``; the init checkpoint gives the bridge its weights and the
+    Gaussian its encoder's architecture (and, for both, the default demonstrations)."""
+    planner_cfg_dict, init_state, init_data = _init_planner(cfg.init)
+    planner_cfg = from_dict(PlannerConfig, planner_cfg_dict)
+    if cfg.policy == "gaussian":
+        return _gaussian_kit(cfg, planner_cfg.net, init_data, resume)
+    return _bridge_kit(cfg, planner_cfg, init_state, init_data)
+
+
 def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     """Run (or resume) PPO fine-tuning; returns the path of the best checkpoint."""
     start = time.monotonic()
@@ -282,20 +417,8 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
     seed_everything(cfg.seed)
 
-    planner_cfg_dict, init_state, init_data = _init_planner(cfg.init)
-    planner_cfg = from_dict(PlannerConfig, planner_cfg_dict)
-    planner = planner_from_state(planner_cfg, init_state, cfg.init)
-    actor = BridgeActor(planner, cfg.actor)  # holds a frozen copy if not all steps are tuned
-    critic = TensorDictModule(ValueNet(planner), in_keys=[keys.OBSERVATION], out_keys=[keys.VALUE])
-    data = cfg.data or init_data
-    demos = None
-    if cfg.loss.il_coef > 0:
-        if data is None:
-            raise ConfigError("config key 'data': the IL term needs demonstrations; set data=DIR")
-        obs_shape = (planner_cfg.net.n_tokens, planner_cfg.net.n_features)
-        demos = _DemoSampler(data, cfg.optim.demo_batch, obs_shape)
-    loss_module = BridgePPOLoss(actor, critic, cfg.loss, demos)
-    actor_opt = _actor_optimizer(planner, cfg.optim)
+    kit = build_policy(cfg, resume)
+    actor, critic, actor_opt = kit.actor, kit.critic, kit.optimizer
     critic_opt = torch.optim.AdamW(critic.parameters(), lr=cfg.optim.lr_critic, weight_decay=0.0)
     gae = GAE(gamma=cfg.optim.gamma, lmbda=cfg.optim.lmbda, value_network=critic)
     counters = {"iteration": 0, "frames": 0}
@@ -305,8 +428,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         if not last_path.exists():
             raise CheckpointError(f"--resume: {last_path} does not exist")
         ckpt = load_checkpoint(last_path, kind=CHECKPOINT_KIND)
-        planner.load_state_dict(ckpt.model["planner"])
-        critic.module.load_state_dict(ckpt.model["critic"])
+        kit.load(ckpt.model)
         actor_opt.load_state_dict(ckpt.optimizer["actor"])
         critic_opt.load_state_dict(ckpt.optimizer["critic"])
         counters.update(ckpt.counters)
@@ -315,14 +437,14 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         restore_rng(ckpt.rng)
     save_config(cfg, run)
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
+    for epoch, value in enumerate(kit.bc_losses, 1):
+        logger.log_scalar("bc/regression_loss", value, epoch)
 
     def elapsed_s() -> float:
         return elapsed_before + time.monotonic() - start
 
     def checkpoint(path: Path, evaluation: dict | None = None) -> None:
-        model = {"planner": planner.state_dict(), "critic": critic.module.state_dict()}
-        if actor.reference is not None:
-            model["reference"] = actor.reference.state_dict()
+        model = {**kit.state(), "critic": critic.module.state_dict()}
         save_checkpoint(
             path,
             Checkpoint(
@@ -333,7 +455,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 rng=capture_rng(),
                 config=to_dict(cfg),
                 extra={
-                    "planner_config": to_dict(planner_cfg),
+                    **kit.extra,
                     "best_success": best,
                     "elapsed_s": elapsed_s(),
                     "eval": evaluation or {},
@@ -387,9 +509,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             flat = batch.reshape(-1)
             warmup = it <= cfg.optim.critic_warmup
             learn_tick = time.monotonic()
-            stats = _ppo_epochs(
-                flat, buffer, loss_module, actor_opt, critic_opt, guard, cfg, warmup
-            )
+            stats = _ppo_epochs(flat, buffer, kit, critic_opt, guard, cfg, warmup)
             collector.update_policy_weights_()
             learn_s = time.monotonic() - learn_tick
             with torch.no_grad():
@@ -445,14 +565,14 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
 def _ppo_epochs(
     flat: TensorDictBase,
     buffer: ReplayBuffer,
-    loss_module: BridgePPOLoss,
-    actor_opt: torch.optim.Optimizer,
+    kit: PolicyKit,
     critic_opt: torch.optim.Optimizer,
     guard: NonFiniteGuard,
     cfg: FinetuneConfig,
     warmup: bool,
 ) -> dict[str, torch.Tensor | float]:
     """PPO epochs over one batch; returns the mean of every loss and diagnostic."""
+    loss_module, actor_opt = kit.loss, kit.optimizer
     sums: dict[str, torch.Tensor] = {}
     count = 0
     n_mb = max(flat.numel() // cfg.optim.minibatch, 1)
@@ -474,7 +594,7 @@ def _ppo_epochs(
             (critic_loss if warmup else critic_loss + actor_loss).backward()
             groups = [loss_module.critic.parameters()]
             if not warmup:
-                groups.append(loss_module.actor.planner.parameters())
+                groups.append(kit.parameters)
             if guard.check_groups(critic_loss + actor_loss.detach(), groups, cfg.optim.grad_clip):
                 critic_opt.step()
                 if not warmup:
@@ -503,6 +623,8 @@ def _log_stats(logger: TensorboardLogger, stats: dict, cfg: FinetuneConfig, step
         if isinstance(v, torch.Tensor) and v.ndim == 1:
             for j, x in enumerate(v.tolist()):
                 name = "anchor" if j == 0 else f"step_{j:02d}"
+                if cfg.policy == "gaussian":
+                    name = "plan"
                 logger.log_scalar(f"ppo/{k}/{name}", x, step)
         else:
             group = "losses" if k.startswith("loss") else "train"
