@@ -7,7 +7,8 @@ encoded scene the way the critic does (the ego token beside the mean of the othe
 is one learned vector, the usual PPO choice. Deterministic planning uses the median,
 ``low + (high - low) (tanh(mu) + 1) / 2``. PPO is torchrl's ``ClipPPOLoss``, plus the imitation
 regulariser the bridge has: here a regression of that median onto the expert plan, in units of
-the box's half-widths. Behaviour cloning minimises the same regression before PPO starts.
+the demonstrations' per-number std (the bridge's normaliser units). Behaviour cloning minimises
+the same regression before PPO starts.
 
 Shapes: B batch, N, F observation rows and features, D = 21.
 """
@@ -61,6 +62,9 @@ class GaussianPolicy(nn.Module):
         self.log_std = nn.Parameter(torch.full((PLAN_DIM,), math.log(cfg.init_std)))
         self.register_buffer("low", torch.as_tensor(PLAN_LOW))
         self.register_buffer("high", torch.as_tensor(PLAN_HIGH))
+        # units of the imitation regression: the demonstrations' per-number std once known (as
+        # the bridge's normaliser), the box's half-widths until then
+        self.register_buffer("plan_scale", (self.high - self.low) / 2)
 
     def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         flat = obs.reshape(-1, *obs.shape[-2:])
@@ -85,9 +89,8 @@ class GaussianPolicy(nn.Module):
         return TanhNormal(loc, scale, low=self.low, high=self.high)
 
     def regression_loss(self, obs: Tensor, expert_plan: Tensor) -> Tensor:
-        """Mean squared error of the median plan, in half-widths of the plan box."""
-        half = (self.high - self.low) / 2
-        return ((self.median_plan(obs) - expert_plan) / half).square().mean()
+        """Mean squared error of the median plan, in units of ``plan_scale``."""
+        return ((self.median_plan(obs) - expert_plan) / self.plan_scale).square().mean()
 
 
 def make_actor(policy: GaussianPolicy) -> ProbabilisticActor:

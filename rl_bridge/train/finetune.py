@@ -354,9 +354,12 @@ def _bridge_kit(cfg: FinetuneConfig, planner_cfg: PlannerConfig, state: dict, da
 def _gaussian_kit(cfg: FinetuneConfig, net: NetConfig, data, resume: bool) -> PolicyKit:
     g = cfg.gaussian
     policy = GaussianPolicy(net, g)
+    demos = _demos(cfg, data, net, cfg.loss.il_coef > 0 or g.bc_epochs > 0)
+    if demos is not None:
+        policy.plan_scale.copy_(demos.frames["expert_plan"].std(0).clamp_min(1e-3))
     bc_losses = []
     if g.bc_epochs and not resume:
-        frames = _demos(cfg, data, net, True).frames.select(keys.OBSERVATION, "expert_plan")
+        frames = demos.frames.select(keys.OBSERVATION, "expert_plan")
         generator = torch.Generator().manual_seed(cfg.seed)
         bar = tqdm(total=g.bc_epochs, desc="behaviour cloning", unit="epoch")
         for epoch_loss in behaviour_cloning(policy, frames, g, generator):
@@ -366,7 +369,6 @@ def _gaussian_kit(cfg: FinetuneConfig, net: NetConfig, data, resume: bool) -> Po
         bar.close()
     actor = make_actor(policy)
     critic = _critic(policy.encoder, net)
-    demos = _demos(cfg, data, net, cfg.loss.il_coef > 0)
     loss = GaussianPPOLoss(
         actor,
         critic,
@@ -376,7 +378,7 @@ def _gaussian_kit(cfg: FinetuneConfig, net: NetConfig, data, resume: bool) -> Po
         cfg.loss.value_coef,
         cfg.loss.il_coef,
         cfg.loss.normalize_advantage,
-        demos,
+        demos if cfg.loss.il_coef > 0 else None,
     )
 
     def load(model: dict[str, dict]) -> None:

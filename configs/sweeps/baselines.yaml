@@ -1,0 +1,20 @@
+# The baselines sweep (README "Results over seeds"): the default pipeline (configs/collect.yaml,
+# pretrain.yaml, finetune.yaml: 1,200 demonstration episodes per family, 14 pretraining epochs,
+# 128,000 fine-tuning plans), 5 fine-tuning variants x 3 seeds, every run evaluated on 200
+# episodes per family. Each seed's demonstrations and imitation planner are shared by the three
+# bridge variants; the Gaussian ones use the same demonstrations (BC, IL term) but not the planner.
+# Cost here: about 6 h of wall time on 2 cores in all (3 x (2.5 + 11) min of imitation, 15 x
+# about 17-25 min of fine-tuning, 24 evaluations of 2-4 min); run it in the background, re-run
+# the same command to resume.
+out: runs/sweeps/baselines
+pipeline: null  # the defaults
+variants:
+  bridge-il1: []
+  bridge-il0.1: [finetune.loss.il_coef=0.1]
+  bridge-il0: [finetune.loss.il_coef=0.0]
+  gaussian-scratch: [finetune.policy=gaussian, finetune.loss.il_coef=0.0]
+  gaussian-bc: [finetune.policy=gaussian, finetune.gaussian.bc_epochs=8]
+seeds: [0, 1, 2]
+eval:
+  episodes: 200
+  families: [clear, parked, oncoming, oncoming-hard]
