@@ -116,3 +116,18 @@ def test_rounds_aggregate_and_resume(demos, planner, tmp_path):
     torch.testing.assert_close(
         load_checkpoint(final).model["anchors"], load_checkpoint(planner).model["anchors"]
     )
+
+
+def test_max_lateral_keeps_only_states_near_the_lane_centre(demos, planner, tmp_path):
+    """max_lateral 0.25 keeps the choice to start an overtake and drops the states in (or on the
+    way into) the oncoming lane, where the expert's label would be an abort."""
+    lateral = {}
+    for limit in (2.0, 0.25):
+        out = tmp_path / f"run_{limit}"
+        dagger(_cfg(demos, planner, out, "rounds=1", "episodes=3", f"max_lateral={limit}"))
+        kept = DemoDataset.load(out / "round_0" / "demos")
+        lateral[limit] = kept.frames["observation"][:, 0, 4].abs()
+        assert kept.meta["filter"]["kept"] == len(lateral[limit])
+    assert float(lateral[2.0].max()) > 0.25  # the planner did leave its lane centre
+    assert len(lateral[0.25]) and float(lateral[0.25].max()) <= 0.25
+    assert len(lateral[0.25]) < len(lateral[2.0])
