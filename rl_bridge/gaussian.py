@@ -40,7 +40,12 @@ LOC, SCALE = "loc", "scale"
 class GaussianConfig:
     lr: float = param(3e-4, "AdamW learning rate of the Gaussian policy (PPO and BC)", gt=0)
     hidden: int = param(256, "hidden width of the mean's MLP", ge=1)
-    init_std: float = param(0.5, "initial sigma of the pre-tanh Gaussian", gt=0)
+    init_std: float = param(
+        0.2,
+        "initial sigma of the pre-tanh Gaussian; near the box centre it spreads a plan by about "
+        "this x the half-widths (0.2: 5 m sideways, 4 m/s), the road being 8 m wide",
+        gt=0,
+    )
     clip: float = param(0.2, "PPO clip range of the plan's ratio", gt=0)
     bc_epochs: int = param(0, "behaviour-cloning epochs on the demos before PPO (0: none)", ge=0)
     bc_batch: int = param(256, "frames per behaviour-cloning update", ge=1)

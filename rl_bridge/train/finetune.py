@@ -5,6 +5,8 @@ actor (the pretrained planner, a frozen copy for the steps not fine-tuned) -> cr
 its encoder initialised from the planner's) -> loss (per-decision clipped PPO + IL regulariser)
 -> collector (torchrl MultiSyncCollector, synchronous) -> GAE at the planning step -> PPO epochs
 over minibatches drawn without replacement. The first iterations train only the critic.
+``policy=gaussian`` swaps the actor and loss for the Gaussian baseline (rl_bridge.gaussian,
+torchrl's ClipPPOLoss) behind the same ``PolicyKit``; everything else is shared.
 Evaluation is deterministic, on validation seeds (disjoint from evaluate.py's evaluation seeds,
 so choosing best.pt does not bias the final evaluation), and loads the checkpoint just written,
 so it measures the same weights and procedure as ``scripts/evaluate.py --checkpoint``.
