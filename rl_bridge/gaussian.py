@@ -6,9 +6,9 @@ plan = low + (high - low) (tanh(u) + 1) / 2 with u ~ N(mu(z), diag sigma^2): tor
 encoded scene the way the critic does (the ego token beside the mean of the others); log sigma
 is one learned vector, the usual PPO choice. Deterministic planning uses the median,
 ``low + (high - low) (tanh(mu) + 1) / 2``. PPO is torchrl's ``ClipPPOLoss``, plus the imitation
-regulariser the bridge has: here a regression of that median onto the expert plan, in units of
-the demonstrations' per-number std (the bridge's normaliser units). Behaviour cloning minimises
-the same regression before PPO starts.
+regulariser the bridge has: here an L1 regression of that median onto the expert plan, in units of
+the demonstrations' per-number std, floored at 0.1 (m, m/s) as the bridge's normaliser is.
+Behaviour cloning minimises the same regression before PPO starts.
 
 Shapes: B batch, N, F observation rows and features, D = 21.
 """
@@ -94,8 +94,9 @@ class GaussianPolicy(nn.Module):
         return TanhNormal(loc, scale, low=self.low, high=self.high)
 
     def regression_loss(self, obs: Tensor, expert_plan: Tensor) -> Tensor:
-        """Mean squared error of the median plan, in units of ``plan_scale``."""
-        return ((self.median_plan(obs) - expert_plan) / self.plan_scale).square().mean()
+        """Mean absolute error of the median plan in units of ``plan_scale`` (L1, as the
+        bridge's denoiser loss)."""
+        return ((self.median_plan(obs) - expert_plan) / self.plan_scale).abs().mean()
 
 
 def make_actor(policy: GaussianPolicy) -> ProbabilisticActor:

@@ -13,7 +13,7 @@ variants:
   bridge-il0.1: [finetune.loss.il_coef=0.1]
   bridge-il0: [finetune.loss.il_coef=0.0]
   gaussian-scratch: [finetune.policy=gaussian, finetune.loss.il_coef=0.0]
-  gaussian-bc: [finetune.policy=gaussian, finetune.gaussian.bc_epochs=8]
+  gaussian-bc: [finetune.policy=gaussian, finetune.gaussian.bc_epochs=5]
 seeds: [0, 1, 2]
 eval:
   episodes: 200

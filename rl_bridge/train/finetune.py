@@ -64,6 +64,7 @@ from rl_bridge.nets import NetConfig
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
+from rl_bridge.trajectory import Normalizer
 
 CHECKPOINT_KIND = "finetune"
 # Training-time evaluations choose best.pt, so they run on seeds of their own: the "eval" seeds of
@@ -358,7 +359,7 @@ def _gaussian_kit(cfg: FinetuneConfig, net: NetConfig, data, resume: bool) -> Po
     policy = GaussianPolicy(net, g)
     demos = _demos(cfg, data, net, cfg.loss.il_coef > 0 or g.bc_epochs > 0)
     if demos is not None:
-        policy.plan_scale.copy_(demos.frames["expert_plan"].std(0).clamp_min(1e-3))
+        policy.plan_scale.copy_(Normalizer.fit(demos.frames["expert_plan"]).std)
     bc_losses = []
     if g.bc_epochs and not resume:
         frames = demos.frames.select(keys.OBSERVATION, "expert_plan")
