@@ -54,7 +54,7 @@ class SweepConfig:
     pipeline: str | None = param(None, "pipeline YAML every run starts from (null: defaults)")
     overrides: list[str] = param([], "dotted overrides applied to every run (key=value)")
     variants: dict[str, list[str]] = param(
-        {}, "variant name -> its dotted overrides (key=value); at least one"
+        {}, "variant name -> its dotted overrides (key=value); variants={...} adds to the file's"
     )
     seeds: list[int] = param([0, 1, 2], "seeds; each variant runs once per seed")
     eval: SweepEvalConfig = field(default_factory=SweepEvalConfig)
