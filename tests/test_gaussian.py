@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from synthetic import demo_frames
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -26,7 +27,6 @@ from rl_bridge.gaussian import (
     make_actor,
 )
 from rl_bridge.nets import NetConfig
-from tests.synthetic import demo_frames
 
 ROOT = Path(__file__).resolve().parents[1]
 NET = NetConfig(d_model=16, heads=2, time_features=8, critic_hidden=8)
