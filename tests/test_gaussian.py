@@ -63,7 +63,7 @@ def test_recomputed_log_probs_equal_collected():
     normal = torch.distributions.Normal(loc.double(), scale.double()).log_prob(u)
     jacobian = torch.log((policy.high - policy.low).double() / 2 * (1 - y.double().square()))
     by_hand = (normal - jacobian).sum(-1).float()
-    torch.testing.assert_close(by_hand, td[keys.LOG_PROB], atol=2e-2, rtol=1e-4)
+    torch.testing.assert_close(by_hand, td[keys.LOG_PROB], atol=1e-3, rtol=1e-5)
 
 
 def test_the_ppo_ratio_is_one_before_an_update():
