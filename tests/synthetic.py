@@ -28,3 +28,10 @@ def demo_frames(n: int = 320) -> TensorDict:
     path = torch.stack([xs.expand(n, -1), lateral], dim=-1).reshape(n, 20)
     speed = 20.0 + 5.0 * obs[:, 0, 2:3]
     return frames_from(obs, torch.cat([path, speed], dim=-1), episode_length=16)
+
+
+def random_obs(b: int) -> torch.Tensor:
+    """(b, 11, 8) random observations with every row present."""
+    obs = torch.randn(b, 11, 8)
+    obs[..., 0] = 1.0
+    return obs

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from synthetic import random_obs
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -24,12 +25,6 @@ def _planner(n_steps: int = 5, k: int = 6, seed: int = 0) -> BridgePlanner:
     return BridgePlanner(cfg, torch.randn(k, 21), Normalizer.identity())
 
 
-def _obs(b: int) -> torch.Tensor:
-    obs = torch.randn(b, 11, 8)
-    obs[..., 0] = 1.0
-    return obs
-
-
 def _explore(actor: BridgeActor, obs: torch.Tensor) -> TensorDict:
     td = TensorDict({keys.OBSERVATION: obs}, batch_size=obs.shape[:1])
     with set_exploration_type(ExplorationType.RANDOM):
@@ -40,7 +35,7 @@ def _explore(actor: BridgeActor, obs: torch.Tensor) -> TensorDict:
 def test_recomputed_log_probs_equal_collected(finetune_steps, temperature):
     cfg = ActorConfig(finetune_steps=finetune_steps, anchor_temperature=temperature)
     actor = BridgeActor(_planner(), cfg)
-    td = _explore(actor, _obs(16))
+    td = _explore(actor, random_obs(16))
     assert td[keys.CHAIN].shape == (16, finetune_steps + 1, 21)
     assert td[keys.LOG_PROB].shape == (16, finetune_steps + 1)
     log_prob, _ = actor.evaluate(td[keys.OBSERVATION], td[keys.ANCHOR], td[keys.CHAIN])
@@ -53,7 +48,7 @@ def test_collected_log_probs_are_the_gaussian_densities():
     actor = BridgeActor(
         planner, ActorConfig(finetune_steps=None, min_std_sample=0.0, min_std_logprob=1e-3)
     )
-    td = _explore(actor, _obs(4))
+    td = _explore(actor, random_obs(4))
     logits = planner.anchor_logits(planner.encode(td[keys.OBSERVATION]))
     expected = torch.distributions.Categorical(logits=logits).log_prob(td[keys.ANCHOR])
     torch.testing.assert_close(td[keys.LOG_PROB][:, 0], expected)
@@ -63,7 +58,7 @@ def test_collected_log_probs_are_the_gaussian_densities():
 def test_anchor_temperature_scales_the_logits():
     planner = _planner()
     actor = BridgeActor(planner, ActorConfig(finetune_steps=None, anchor_temperature=0.25))
-    td = _explore(actor, _obs(4))
+    td = _explore(actor, random_obs(4))
     logits = planner.anchor_logits(planner.encode(td[keys.OBSERVATION])) / 0.25
     expected = torch.distributions.Categorical(logits=logits).log_prob(td[keys.ANCHOR])
     torch.testing.assert_close(td[keys.LOG_PROB][:, 0], expected)
@@ -73,7 +68,7 @@ def test_anchor_temperature_scales_the_logits():
 
 def test_deterministic_actor_is_the_pretrained_planner():
     planner = _planner(n_steps=6)
-    obs = _obs(8)
+    obs = random_obs(8)
     for actor in (
         BridgeActor(planner, ActorConfig(finetune_steps=6)),
         BridgeActor(planner, ActorConfig(finetune_steps=3)),  # frozen copy == planner here
@@ -91,14 +86,14 @@ def _loss(actor: BridgeActor, **cfg) -> BridgePPOLoss:
         in_keys=[keys.OBSERVATION],
         out_keys=[keys.VALUE],
     )
-    demo = TensorDict({keys.OBSERVATION: _obs(8), "expert_plan": torch.randn(8, 21)}, [8])
+    demo = TensorDict({keys.OBSERVATION: random_obs(8), "expert_plan": torch.randn(8, 21)}, [8])
     return BridgePPOLoss(actor, critic, PPOLossConfig(**cfg), lambda: demo)
 
 
 def test_gradients_reach_denoiser_classifier_and_critic():
     actor = BridgeActor(_planner(), ActorConfig(finetune_steps=None))
     loss = _loss(actor, il_coef=0.0)
-    td = _explore(actor, _obs(8))
+    td = _explore(actor, random_obs(8))
     td[keys.ADVANTAGE] = torch.randn(8, 1)
     td[keys.VALUE_TARGET] = torch.randn(8, 1)
     # make every ratio differ from 1 so no decision sits exactly at the clip boundary
@@ -116,7 +111,7 @@ def test_gradients_reach_denoiser_classifier_and_critic():
 def test_il_term_is_added_and_frozen_reference_stays_put():
     actor = BridgeActor(_planner(), ActorConfig(finetune_steps=2))
     loss = _loss(actor, il_coef=0.5)
-    td = _explore(actor, _obs(4))
+    td = _explore(actor, random_obs(4))
     td[keys.ADVANTAGE] = torch.randn(4, 1)
     td[keys.VALUE_TARGET] = torch.randn(4, 1)
     out = loss(td)
@@ -135,7 +130,7 @@ def test_ppo_raises_the_return_of_a_bandit():
     )
     loss = _loss(actor, il_coef=0.0, clip_first=0.05, clip_last=0.1, entropy_coef=0.0)
     opt = torch.optim.Adam(planner.parameters(), lr=3e-3)
-    obs = _obs(1).expand(64, -1, -1).clone()
+    obs = random_obs(1).expand(64, -1, -1).clone()
 
     def reward(plan: torch.Tensor) -> torch.Tensor:
         return -(plan - target).square().mean(-1)

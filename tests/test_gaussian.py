@@ -4,13 +4,12 @@ fine-tuning run that evaluates and resumes like the bridge's."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
-from synthetic import demo_frames
+from cli import run_script as _run
+from synthetic import demo_frames, random_obs
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -28,19 +27,12 @@ from rl_bridge.gaussian import (
 )
 from rl_bridge.nets import NetConfig
 
-ROOT = Path(__file__).resolve().parents[1]
 NET = NetConfig(d_model=16, heads=2, time_features=8, critic_hidden=8)
 
 
 def _policy(seed: int = 0) -> GaussianPolicy:
     torch.manual_seed(seed)
     return GaussianPolicy(NET, GaussianConfig(hidden=32))
-
-
-def _obs(b: int) -> torch.Tensor:
-    obs = torch.randn(b, 11, 8)
-    obs[..., 0] = 1.0
-    return obs
 
 
 def _explore(policy: GaussianPolicy, obs: torch.Tensor) -> TensorDict:
@@ -51,7 +43,7 @@ def _explore(policy: GaussianPolicy, obs: torch.Tensor) -> TensorDict:
 
 def test_recomputed_log_probs_equal_collected():
     policy = _policy()
-    td = _explore(policy, _obs(64))
+    td = _explore(policy, random_obs(64))
     dist = make_actor(policy).get_dist(td.clone())
     recomputed = dist.log_prob(td[keys.ACTION])
     torch.testing.assert_close(recomputed, td[keys.LOG_PROB], atol=1e-4, rtol=1e-6)
@@ -68,13 +60,13 @@ def test_recomputed_log_probs_equal_collected():
 
 def test_the_ppo_ratio_is_one_before_an_update():
     policy = _policy()
-    td = _explore(policy, _obs(32))
+    td = _explore(policy, random_obs(32))
     td[keys.ADVANTAGE] = torch.randn(32, 1)
     td[keys.VALUE_TARGET] = torch.randn(32, 1)
     critic = TensorDictModule(
         ValueNet(policy.encoder, NET), in_keys=[keys.OBSERVATION], out_keys=[keys.VALUE]
     )
-    demo = TensorDict({keys.OBSERVATION: _obs(8), "expert_plan": torch.rand(8, 21) * 20}, [8])
+    demo = TensorDict({keys.OBSERVATION: random_obs(8), "expert_plan": torch.rand(8, 21) * 20}, [8])
     actor = make_actor(policy)
     loss = GaussianPPOLoss(actor, critic, policy, 0.2, 0.01, 0.5, 1.0, True, lambda: demo)
     out = loss(td)
@@ -87,7 +79,7 @@ def test_the_ppo_ratio_is_one_before_an_update():
 
 def test_median_plan_is_the_deterministic_action_and_stays_in_the_box():
     policy = _policy()
-    obs = _obs(16)
+    obs = random_obs(16)
     td = TensorDict({keys.OBSERVATION: obs}, [16])
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         plan = make_actor(policy)(td)[keys.ACTION]
@@ -103,18 +95,6 @@ def test_behaviour_cloning_fits_the_demonstrations():
     losses = behaviour_cloning(policy, frames, cfg, torch.Generator().manual_seed(0))
     assert len(losses) == 30 and losses[-1] < 0.25 * losses[0]
     assert math.isfinite(losses[-1])
-
-
-def _run(script: str, *args: str) -> subprocess.CompletedProcess:
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / script), *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    return result
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +118,7 @@ def test_a_gaussian_run_trains_evaluates_and_resumes(pretrained, tmp_path):
     assert last.counters == {"iteration": 2, "frames": 64}
     assert isinstance(load_actor(tmp_path / "g" / "checkpoints" / "best.pt"), GaussianPolicy)
     planner = CheckpointPlanner(tmp_path / "g" / "checkpoints" / "best.pt")
-    plans = planner.plan_batch(_obs(3).numpy())
+    plans = planner.plan_batch(random_obs(3).numpy())
     assert plans.shape == (3, 21)
     result = _run("evaluate.py", "--checkpoint", str(tmp_path / "g" / "checkpoints" / "best.pt"),
                   "--scenarios", "clear", "--episodes", "1", "--no-report")  # fmt: skip
