@@ -4,13 +4,12 @@ its traffic scripted or reactive (IDM)."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli import run_script as _run
 
 from envs.expert import Expert
 from envs.mixture import FamilyMixEnv
@@ -43,19 +42,6 @@ traffic:
 reward:
   completion: 7.0
 """
-
-
-def _run(script: str, *args: str, ok: bool = True) -> subprocess.CompletedProcess:
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / script), *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
-    if ok:
-        assert result.returncode == 0, result.stderr[-3000:]
-    return result
 
 
 def _write(directory: Path, name: str, text: str) -> Path:
@@ -178,12 +164,18 @@ def test_idm_leads_vary_their_speed_and_the_expert_still_drives():
     assert max(lead_speeds) - min(lead_speeds) > 1.0  # it sped up and slowed down
 
 
-def test_scripted_families_are_unchanged_by_the_traffic_option():
-    a, b = OvertakingEnv("clear"), OvertakingEnv(replace(load_scenario("clear")))
-    a.reset(seed=7)
-    b.reset(seed=7)
-    assert all(isinstance(v, ScriptedVehicle) for v in a.others)
-    np.testing.assert_array_equal(a.vehicle_states()[1], b.vehicle_states()[1])
+def test_the_traffic_model_draws_nothing_from_the_seed():
+    """Scripted and IDM traffic start from the same scene for a seed: the option changes how the
+    other vehicles drive, not which scene the seed gives (so the four families' episodes stay)."""
+    scripted = OvertakingEnv("clear")
+    idm = OvertakingEnv(replace(load_scenario("clear"), traffic=TrafficConfig("idm", "idm")))
+    for seed in range(5):
+        scripted.reset(seed=seed)
+        idm.reset(seed=seed)
+        assert all(isinstance(v, ScriptedVehicle) for v in scripted.others)
+        assert all(isinstance(v, ReactiveVehicle) for v in idm.others)
+        np.testing.assert_allclose(scripted.vehicle_states()[1], idm.vehicle_states()[1])
+        np.testing.assert_array_equal(scripted.vehicle_states()[0], idm.vehicle_states()[0])
 
 
 def test_the_mixture_numbers_families_in_its_own_order_and_overrides_rewards(tmp_path):
