@@ -21,7 +21,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from envs import FAMILIES
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import load_config, param, save_config, to_dict
 from rl_bridge.dagger import final_checkpoint
@@ -42,13 +41,6 @@ SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
 
 
 @dataclass
-class SweepEvalConfig:
-    episodes: int = param(200, "evaluation episodes per family and run", ge=1)
-    families: list[str] = param(list(FAMILIES), "families evaluated (names or YAML paths)")
-    workers: int = param(2, "evaluation worker processes", ge=1)
-
-
-@dataclass
 class SweepConfig:
     out: str = param("runs/sweeps/sweep", "sweep directory (runs/ and stages/ inside)")
     pipeline: str | None = param(None, "pipeline YAML every run starts from (null: defaults)")
@@ -57,7 +49,7 @@ class SweepConfig:
         {}, "variant name -> its dotted overrides (key=value); variants={...} adds to the file's"
     )
     seeds: list[int] = param([0, 1, 2], "seeds; each variant runs once per seed")
-    eval: SweepEvalConfig = field(default_factory=SweepEvalConfig)
+    eval: PipelineEvalConfig = field(default_factory=lambda: PipelineEvalConfig(episodes=200))
 
 
 @dataclass(frozen=True)
@@ -263,7 +255,7 @@ def run_sweep(
                 continue
             log(f"[{i}/{len(runs)}] {run.label}: evaluate {name}")
             tick = time.monotonic()
-            evaluate_planner(spec, PipelineEvalConfig(**to_dict(cfg.eval)), path)
+            evaluate_planner(spec, cfg.eval, path)
             timings.add("evaluate", time.monotonic() - tick)
         _write_manifest(run, {s.name: _stage_times(s) for s in run.stages})
         log(f"[{i}/{len(runs)}] {run.label}: done")
