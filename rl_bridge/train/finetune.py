@@ -302,8 +302,8 @@ class PolicyKit:
     loss: LossModule
     parameters: list[nn.Parameter]
     optimizer: torch.optim.Optimizer
-    state: Callable[[], dict[str, dict]]
-    load: Callable[[dict[str, dict]], None]
+    state: Callable[[], dict[str, dict]]  # the policy's part of a checkpoint's model
+    load: Callable[[dict[str, dict]], object]  # ... and back (the critic is the loop's)
     extra: dict[str, Any]
     bc_losses: list[float] = field(default_factory=list)
 
@@ -338,10 +338,6 @@ def _bridge_kit(cfg: FinetuneConfig, planner_cfg: PlannerConfig, state: dict, da
             model["reference"] = actor.reference.state_dict()
         return model
 
-    def load(model: dict[str, dict]) -> None:
-        planner.load_state_dict(model["planner"])
-        critic.module.load_state_dict(model["critic"])
-
     return PolicyKit(
         actor,
         critic,
@@ -349,7 +345,7 @@ def _bridge_kit(cfg: FinetuneConfig, planner_cfg: PlannerConfig, state: dict, da
         list(planner.parameters()),
         _actor_optimizer(planner, cfg.optim),
         model_state,
-        load,
+        lambda model: planner.load_state_dict(model["planner"]),
         {"planner_config": to_dict(planner_cfg)},
     )
 
@@ -384,10 +380,6 @@ def _gaussian_kit(cfg: FinetuneConfig, net: NetConfig, data, resume: bool) -> Po
         demos if cfg.loss.il_coef > 0 else None,
     )
 
-    def load(model: dict[str, dict]) -> None:
-        policy.load_state_dict(model["gaussian"])
-        critic.module.load_state_dict(model["critic"])
-
     return PolicyKit(
         actor,
         critic,
@@ -395,7 +387,7 @@ def _gaussian_kit(cfg: FinetuneConfig, net: NetConfig, data, resume: bool) -> Po
         list(policy.parameters()),
         torch.optim.AdamW(policy.parameters(), lr=g.lr, weight_decay=0.0),
         lambda: {"gaussian": policy.state_dict()},
-        load,
+        lambda model: policy.load_state_dict(model["gaussian"]),
         {"policy": "gaussian", "net_config": to_dict(net), "gaussian_config": to_dict(g)},
         bc_losses,
     )
@@ -434,6 +426,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             raise CheckpointError(f"--resume: {last_path} does not exist")
         ckpt = load_checkpoint(last_path, kind=CHECKPOINT_KIND)
         kit.load(ckpt.model)
+        critic.module.load_state_dict(ckpt.model["critic"])
         actor_opt.load_state_dict(ckpt.optimizer["actor"])
         critic_opt.load_state_dict(ckpt.optimizer["critic"])
         counters.update(ckpt.counters)
