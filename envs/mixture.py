@@ -65,11 +65,13 @@ class FamilyMixEnv(gym.Env):
             seed = int(self.np_random.integers(2**31))
         self.active_id = family_of_seed(seed, self.weights)
         obs, info = self.envs[self.active_id].reset(seed=seed, options=options)
-        return obs, {**info, "family_id": self.active_id}
+        info["family_id"] = self.active_id
+        return obs, info
 
     def step(self, plan: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.envs[self.active_id].step(plan)
-        return obs, reward, terminated, truncated, {**info, "family_id": self.active_id}
+        info["family_id"] = self.active_id  # PlanEnv builds a new info dict every step
+        return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
         for env in self.envs:
