@@ -6,7 +6,6 @@ Random weights and anchors suffice: the cost of a plan does not depend on what w
 
 from __future__ import annotations
 
-import functools
 import gc
 import statistics
 import tempfile
@@ -16,7 +15,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import torch
-from torchrl.collectors import MultiSyncCollector
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from rl_bridge.actor import ActorConfig, BridgeActor
@@ -25,7 +23,8 @@ from rl_bridge.config import load_config, to_dict
 from rl_bridge.data import frames_from, write_dataset
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.report import read_scalars
-from rl_bridge.train.finetune import FinetuneConfig, TrainEnvConfig, finetune, make_env
+from rl_bridge.train.collection import CollectorConfig, TrainEnvConfig, make_env, open_collector
+from rl_bridge.train.finetune import FinetuneConfig, finetune
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
 
 
@@ -78,7 +77,7 @@ def bench_planner(
     }
 
 
-def _random_planner(cfg: PlannerConfig, seed: int = 0) -> BridgePlanner:
+def random_planner(cfg: PlannerConfig, seed: int = 0) -> BridgePlanner:
     """Random weights; anchors and normaliser that give straight plans at about 15 m/s."""
     gen = torch.Generator().manual_seed(seed)
     anchors = torch.randn(cfg.n_anchors, PLAN_DIM, generator=gen) * 0.1
@@ -100,6 +99,20 @@ def _synthetic_demos(directory: Path, n: int = 2_048, seed: int = 0) -> None:
     write_dataset(directory, frames, {"synthetic": True})
 
 
+def write_random_init(root: Path, planner_cfg: PlannerConfig) -> Path:
+    """A pretraining checkpoint of a random planner (``root/init.pt``) whose dataset is a
+    synthetic demonstration set (``root/demos``): fine-tuning's start, without pretraining."""
+    _synthetic_demos(root / "demos")
+    return save_checkpoint(
+        root / "init.pt",
+        Checkpoint(
+            kind="pretrain",
+            model=random_planner(planner_cfg).state_dict(),
+            config={"planner": to_dict(planner_cfg), "data": str(root / "demos")},
+        ),
+    )
+
+
 def bench_finetune(
     config: str | None = "configs/finetune.yaml", iterations: int = 6
 ) -> dict[str, float]:
@@ -114,20 +127,11 @@ def bench_finetune(
     base = load_config(FinetuneConfig, config, [])
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        planner_cfg = PlannerConfig()
-        _synthetic_demos(root / "demos")
-        save_checkpoint(
-            root / "init.pt",
-            Checkpoint(
-                kind="pretrain",
-                model=_random_planner(planner_cfg).state_dict(),
-                config={"planner": to_dict(planner_cfg), "data": str(root / "demos")},
-            ),
-        )
+        init = write_random_init(root, PlannerConfig())
         frames = base.collector.frames_per_batch
         cfg = replace(
             base,
-            init=str(root / "init.pt"),
+            init=str(init),
             data=str(root / "demos"),
             out=str(root / "run"),
             collector=replace(base.collector, total_frames=frames * iterations),
@@ -145,17 +149,42 @@ def bench_finetune(
     }
 
 
+def _plans_per_s(
+    backend: str, actor: BridgeActor, env_cfg: TrainEnvConfig, frames: int, workers: int
+) -> float:
+    """Planning steps per second of fine-tuning's collector of ``backend``, after its first
+    batch (which includes the workers' start-up and, under Ray, the runtime's)."""
+    cfg = CollectorConfig(
+        backend=backend, workers=workers, frames_per_batch=frames // 4, total_frames=frames
+    )
+    got, start = 0, 0.0
+    with open_collector(cfg, env_cfg, actor, seed=0, start_frames=0, threads=1) as collector:
+        for i, batch in enumerate(collector):
+            if i == 0:
+                start = time.perf_counter()
+                continue
+            got += batch.numel()
+        elapsed = time.perf_counter() - start
+    # torchrl 0.14's weight-sync scheme finalises by starting a queue thread, which hangs if it
+    # is left to interpreter exit; free it while the interpreter still runs.
+    del collector
+    gc.collect()
+    return got / elapsed
+
+
 def bench_collect(
-    frames: int = 1_200, workers: int = 2, policy_steps: int = 150
+    frames: int = 1_200, workers: int = 2, policy_steps: int = 150, backend: str = "local"
 ) -> dict[str, float]:
-    """Collection speed with the stochastic actor: planning steps/s of a 2-worker collector
-    (torchrl MultiSyncCollector, as fine-tuning runs it), control steps/s, and the share of a
-    planning step spent in the policy (timed in one process: actor call vs PlanEnv step).
+    """Collection speed with the stochastic actor: planning steps/s of the 2-worker collector
+    fine-tuning runs (``local``: torchrl MultiSyncCollector), control steps/s, and the share of
+    a planning step spent in the policy (timed in one process: actor call vs PlanEnv step).
+    ``backend="ray"`` also times the Ray backend on the same envs per worker, right after the
+    local one, and gives ``ratio`` = ray / local.
     """
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        actor = BridgeActor(_random_planner(PlannerConfig()).eval(), ActorConfig())
+        actor = BridgeActor(random_planner(PlannerConfig()).eval(), ActorConfig())
         env_cfg = TrainEnvConfig()
 
         env = make_env(env_cfg, 0, 0, 1)
@@ -173,31 +202,16 @@ def bench_collect(
                 if td.get("done").any():
                     td = env.reset()
         env.close()
-
-        collector = MultiSyncCollector(
-            [functools.partial(make_env, env_cfg, w, 0, workers) for w in range(workers)],
-            actor,
-            frames_per_batch=frames // 4,
-            total_frames=frames,
-            num_threads=1,
-        )
-        got, start = 0, None
-        for i, batch in enumerate(collector):
-            if i == 0:  # the first batch includes worker start-up
-                start = time.perf_counter()
-                continue
-            got += batch.numel()
-        elapsed = time.perf_counter() - start
-        collector.shutdown()
-        # torchrl 0.14's weight-sync scheme finalises by starting a queue thread, which hangs if it
-        # is left to interpreter exit; free it while the interpreter still runs.
-        del collector
-        gc.collect()
+        speeds = {"local": _plans_per_s("local", actor, env_cfg, frames, workers)}
+        if backend == "ray":
+            speeds["ray"] = _plans_per_s("ray", actor, env_cfg, frames, workers)
+            speeds["ratio"] = speeds["ray"] / speeds["local"]
     finally:
         torch.set_num_threads(threads)
-    steps_per_s = got / elapsed
     return {
-        "env_steps_per_s": steps_per_s,
-        "control_steps_per_s": steps_per_s * env_cfg.control_steps,
+        **speeds,
+        "control_steps_per_s": speeds["local"] * env_cfg.control_steps,
         "policy_share": policy_s / (policy_s + env_s),
+        "workers": workers,
+        "envs_per_worker": env_cfg.envs_per_worker,
     }

@@ -96,8 +96,21 @@ class _ErrorKeepingFile:
         self.fh.flush()
 
 
+def _on_cpu(value: Any) -> Any:
+    """Every tensor of a nested dict / list / tuple moved to the CPU."""
+    if isinstance(value, torch.Tensor):
+        return value.cpu()
+    if isinstance(value, dict):
+        return {k: _on_cpu(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(_on_cpu(v) for v in value)
+    return value
+
+
 def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> Path:
-    """Write atomically: temp file in the target's directory, fsync, rename, fsync the directory."""
+    """Write atomically: temp file in the target's directory, fsync, rename, fsync the directory.
+
+    Tensors are written from the CPU, so a checkpoint of a GPU learner loads anywhere."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     for stale in path.parent.glob(f".{path.name}.*.tmp"):
@@ -105,8 +118,8 @@ def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> Path:
     payload = {
         "format_version": FORMAT_VERSION,
         "kind": ckpt.kind,
-        "model": ckpt.model,
-        "optimizer": ckpt.optimizer,
+        "model": _on_cpu(ckpt.model),
+        "optimizer": _on_cpu(ckpt.optimizer),
         "counters": dict(ckpt.counters),
         "rng": ckpt.rng,
         "config": ckpt.config,

@@ -41,6 +41,15 @@ SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
 
 
 @dataclass
+class SweepRayConfig:
+    address: str | None = param(
+        None,
+        "null: run the jobs one after the other here; local: as Ray tasks on a Ray started on "
+        "this machine; auto, HOST:PORT or ray://HOST:PORT: on a running Ray cluster",
+    )
+
+
+@dataclass
 class SweepConfig:
     out: str = param("runs/sweeps/sweep", "sweep directory (runs/ and stages/ inside)")
     pipeline: str | None = param(None, "pipeline YAML every run starts from (null: defaults)")
@@ -50,6 +59,7 @@ class SweepConfig:
     )
     seeds: list[int] = param([0, 1, 2], "seeds; each variant runs once per seed")
     eval: PipelineEvalConfig = field(default_factory=lambda: PipelineEvalConfig(episodes=200))
+    ray: SweepRayConfig = field(default_factory=SweepRayConfig)
 
 
 @dataclass(frozen=True)
@@ -204,7 +214,9 @@ def _fine_tuning_plans(stage: Stage) -> int | None:
     return int(load_checkpoint(last).counters["frames"]) if last.exists() else None
 
 
-def _write_manifest(run: Run, times: dict[str, float | None]) -> None:
+def write_manifest(run: Run) -> None:
+    """The run's ``config.yaml`` and ``run.json`` (stages, their wall times, plans, evaluations)."""
+    times = {s.name: _stage_times(s) for s in run.stages}
     save_config(run.config, run.directory)
     ft = next(s for s in run.stages if s.name == "finetune")
     manifest = {
@@ -257,6 +269,6 @@ def run_sweep(
             tick = time.monotonic()
             evaluate_planner(spec, cfg.eval, path)
             timings.add("evaluate", time.monotonic() - tick)
-        _write_manifest(run, {s.name: _stage_times(s) for s in run.stages})
+        write_manifest(run)
         log(f"[{i}/{len(runs)}] {run.label}: done")
     return runs

@@ -4,6 +4,7 @@ python scripts/bench.py env --out bench.json        # env step: project vs stock
 python scripts/bench.py planner --out bench.json    # plan latency and throughput
 python scripts/bench.py finetune --out bench.json   # collection vs learner seconds per iteration
 python scripts/bench.py finetune --finetune-config my.yaml --out bench.json  # another recipe
+python scripts/bench.py collect --backend ray --out bench.json  # Ray vs local collection
 python scripts/bench.py --out bench.json            # every section
 """
 
@@ -37,11 +38,18 @@ def main() -> None:
         default="configs/finetune.yaml",
         help="fine-tuning config whose PPO iteration the finetune section times",
     )
+    parser.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="collect section: ray also times the Ray backend beside the local one (a ratio)",
+    )
     args = parser.parse_args()
     unknown = sorted(set(args.sections) - set(SECTIONS))
     if unknown:
         parser.error(f"unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}")
     SECTIONS["finetune"] = functools.partial(bench_finetune, args.finetune_config)
+    SECTIONS["collect"] = functools.partial(bench_collect, backend=args.backend)
     out = Path(args.out)
     results = json.loads(out.read_text()) if out.is_file() else {}
     for name in args.sections or list(SECTIONS):

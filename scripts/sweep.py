@@ -2,6 +2,7 @@
 
     python scripts/sweep.py --config configs/sweeps/baselines.yaml
     python scripts/sweep.py --config configs/sweeps/tiny.yaml out=runs/sweeps/tiny
+    python scripts/sweep.py --config configs/sweeps/baselines.yaml --ray auto   # on a Ray cluster
 
 Re-running the same command skips finished runs and resumes an interrupted one. The report
 (results.md, results.json, PNGs) goes to OUT/report; `scripts/report.py --sweep OUT` rewrites it
@@ -17,9 +18,21 @@ from rl_bridge.sweep import SweepConfig, run_sweep
 
 def main() -> None:
     parser = make_parser(SweepConfig, __doc__.splitlines()[0])
+    parser.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="run the jobs as Ray tasks (the same as ray.address=ADDRESS): local starts a Ray "
+        "here; auto, HOST:PORT or ray://HOST:PORT joins a running cluster",
+    )
     args = parser.parse_args()
-    cfg = load_config(SweepConfig, args.config, args.overrides)
-    run_sweep(cfg)
+    overrides = [*args.overrides, *([f"ray.address={args.ray}"] if args.ray else [])]
+    cfg = load_config(SweepConfig, args.config, overrides)
+    if cfg.ray.address is None:
+        run_sweep(cfg)
+    else:
+        from rl_bridge.sweep_ray import run_sweep_ray
+
+        run_sweep_ray(cfg, cfg.ray.address)
     print(f"report: {write_sweep_report(cfg.out)}")
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from rl_bridge.errors import UserError
+from rl_bridge.errors import ConfigError, UserError
 
 
 def seed_everything(seed: int) -> None:
@@ -83,3 +83,16 @@ class NonFiniteGuard:
                 "Lower the learning rate or check the data."
             )
         return False
+
+
+def resolve_device(name: str, key: str) -> torch.device:
+    """``cpu``, ``cuda`` or ``auto`` (cuda when torch sees a GPU) as a torch device; asking for
+    cuda where there is none is a ConfigError on ``key``, not a crash at the first tensor."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(
+            f"config key '{key}': cuda was asked for but torch sees no GPU "
+            f"(torch {torch.__version__}); use cpu or auto"
+        )
+    return torch.device(name)

@@ -1,0 +1,274 @@
+"""Where fine-tuning's batches come from: the training envs and the collector backend.
+
+The backend is chosen here and nowhere else. ``local`` is torchrl's ``MultiSyncCollector``
+(worker processes on this machine); ``ray`` is torchrl's ``RayCollector`` with one synchronous
+``Collector`` per remote actor, on a local Ray or a cluster. Both step the same envs from the
+same seeds, one worker's envs in series, so for the same weights they yield the same batches,
+(workers, envs per worker, steps); only ``("collector", "traj_ids")`` is numbered per worker
+under Ray.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.collectors import BaseCollector, Collector, MultiSyncCollector
+from torchrl.envs import EnvBase, RewardSum, SerialEnv, TransformedEnv
+from torchrl.record.loggers import TensorboardLogger
+
+from envs.mixture import make_mixed_torchrl_env
+from envs.scenario import family_name
+from envs.seeds import SEED_RANGES
+from rl_bridge import keys
+from rl_bridge.config import param
+from rl_bridge.errors import ConfigError, UserError
+
+RAY_HINT = "install it with pip install -e '.[ray]'"
+# RayCollector warns when iterated before its own weight sync is set up; ours replaces it.
+warnings.filterwarnings("ignore", "RayCollector iteration started before weight synchronization")
+
+
+class CollectorError(UserError):
+    """A collector worker died or stopped answering: the run stops with its progress saved."""
+
+
+@dataclass
+class TrainEnvConfig:
+    families: list[str] = param(
+        ["oncoming", "clear", "parked"], "training families, names or YAML paths (no held_out)"
+    )
+    weights: list[float] = param([0.6, 0.2, 0.2], "share of episodes of each family")
+    reward: dict[str, float] = param(
+        {}, "reward weights overriding every training family's (env.reward.collision=-20)"
+    )
+    control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
+    envs_per_worker: int = param(
+        8, "envs each collector worker (a process, or a Ray actor) steps in series", ge=1
+    )
+
+
+@dataclass
+class RayConfig:
+    address: str | None = param(
+        None,
+        "Ray cluster to join: 'auto' (the one started on this machine with `ray start`), "
+        "'HOST:PORT' or 'ray://HOST:PORT'; null starts a local Ray for this run",
+    )
+    num_cpus: int | None = param(
+        None, "CPUs of the local Ray a run starts (null: all of this machine's)", ge=1
+    )
+    cpus_per_worker: float = param(1.0, "CPUs each remote collector reserves", gt=0)
+
+
+@dataclass
+class CollectorConfig:
+    backend: str = param(
+        "local",
+        "local: worker processes on this machine; ray: Ray actors (torchrl's RayCollector), "
+        "on a local Ray or a cluster (collector.ray)",
+        choices=["local", "ray"],
+    )
+    workers: int = param(2, "collector workers (processes, or Ray actors), synchronous", ge=1)
+    frames_per_batch: int = param(640, "planning steps per PPO iteration, all workers", ge=2)
+    total_frames: int = param(128_000, "planning steps of the whole run", ge=2)
+    ray: RayConfig = field(default_factory=RayConfig)
+
+
+def make_env(
+    cfg: TrainEnvConfig, worker: int, seed: int, n_workers: int, start_frames: int = 0
+) -> EnvBase:
+    """Worker `worker`'s envs, stepped in series so the policy plans for all of them in one batch
+    (a plan costs about the same at batch 1 and batch 8); each env has its own slice of the
+    RL-training seeds, and episode returns are summed (``episode_reward``).
+
+    It runs in the worker process and seeds that process's torch generator, from which the
+    policy samples anchors and bridge noise, so the same config and seed give the same run. A run
+    resumed at ``start_frames`` reseeds from that count: it is reproducible, but it is not
+    bit-identical to the same run left uninterrupted (nor are its envs mid-episode).
+    """
+    state = np.random.SeedSequence([seed, worker, start_frames]).generate_state(1)
+    torch.manual_seed(int(state[0]))
+    train = SEED_RANGES["rl_train"]
+    n_envs = n_workers * cfg.envs_per_worker
+    per_env = len(train) // n_envs
+    offset = (seed * 7_919) % per_env
+
+    def one(i: int) -> EnvBase:
+        first = train.start + i * per_env + offset
+        seeds = range(first, train.start + (i + 1) * per_env)
+        return make_mixed_torchrl_env(
+            cfg.families, cfg.weights, seeds[0], cfg.control_steps, seeds[1:], reward=cfg.reward
+        )
+
+    fns = [
+        functools.partial(one, worker * cfg.envs_per_worker + j) for j in range(cfg.envs_per_worker)
+    ]
+    return TransformedEnv(SerialEnv(cfg.envs_per_worker, fns), RewardSum())
+
+
+class _RemoteCollector(Collector):
+    """torchrl's single-process collector as a Ray actor, without the policy's repr that
+    RayCollector prints from every actor at start-up."""
+
+    def print_remote_collector_info(self) -> None:
+        pass
+
+
+def _object_store_ray_collector():
+    """torchrl's RayCollector with its weight updates sent through Ray's object store: one
+    ``ray.put`` of the CPU weights that every actor loads. torchrl's default (a Gloo process
+    group between the learner and the actors) needs open ports between nodes and a rendezvous
+    within 60 s, which a loaded 2-core machine already misses."""
+    ray = import_ray()
+    from torchrl.collectors.distributed import RayCollector
+
+    class ObjectStoreRayCollector(RayCollector):
+        def update_policy_weights_(self, *args, **kwargs) -> None:
+            weights = ray.put(TensorDict.from_module(self.policy).data.cpu())
+            ray.get([c.update_policy_weights_.remote(weights) for c in self.remote_collectors])
+
+    return ObjectStoreRayCollector
+
+
+def import_ray(key: str = "collector.backend"):
+    """The ray module, or a ConfigError on ``key`` saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError(f"config key '{key}': ray is not installed; {RAY_HINT}") from None
+    return ray
+
+
+def connect_ray(cfg: RayConfig, key: str = "collector.ray.address") -> bool:
+    """Join the cluster at ``cfg.address``, or start a local Ray; True if this call started
+    (and so must shut down) the runtime. A Ray already connected in this process is reused."""
+    ray = import_ray()
+    if ray.is_initialized():
+        return False
+    if cfg.address is None:
+        ray.init(
+            num_cpus=cfg.num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=True
+        )
+        return True
+    try:
+        ray.init(address=cfg.address, log_to_driver=True)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(
+            f"config key '{key}': cannot join a Ray cluster at {cfg.address!r} ({reason}); "
+            "start one with `ray start --head`, or set null for a local Ray"
+        ) from None
+    return True
+
+
+@contextmanager
+def open_collector(
+    cfg: CollectorConfig,
+    env: TrainEnvConfig,
+    policy: TensorDictModuleBase,
+    seed: int,
+    start_frames: int,
+    threads: int,
+) -> Iterator[BaseCollector]:
+    """The collector of ``cfg.backend``, from ``start_frames`` to ``cfg.total_frames``; on exit
+    its workers stop, and a Ray runtime it started is shut down.
+
+    ``policy`` must live on the CPU: the workers run it there, and ``update_policy_weights_()``
+    sends them its current weights.
+    """
+    n = cfg.workers
+    # a Ray actor runs in its node's working directory, not this one: scenario paths go absolute
+    families = [f if family_name(f) == f else str(Path(f).resolve()) for f in env.families]
+    env = replace(env, families=families)
+    fns = [functools.partial(make_env, env, w, seed, n, start_frames) for w in range(n)]
+    frames = max(cfg.total_frames - start_frames, 1)
+    if cfg.backend == "local":
+        collector = MultiSyncCollector(
+            fns,
+            policy,
+            frames_per_batch=cfg.frames_per_batch,
+            total_frames=frames,
+            num_threads=threads,  # torchrl sets this process's threads to it; workers get 1
+        )
+        try:
+            yield collector
+        finally:
+            collector.shutdown()
+        return
+    owns_ray = connect_ray(cfg.ray)
+    try:
+        collector = _object_store_ray_collector()(
+            fns,
+            policy,
+            collector_class=_RemoteCollector,
+            collector_kwargs={"auto_register_policy_transforms": False},
+            frames_per_batch=cfg.frames_per_batch,
+            total_frames=frames,
+            sync=True,
+            remote_configs={"num_cpus": cfg.ray.cpus_per_worker, "num_gpus": 0},
+            weight_sync_schemes={},  # weights go through the object store (above)
+        )
+        try:
+            yield collector
+        finally:
+            collector.shutdown()
+    finally:
+        if owns_ray:
+            import_ray().shutdown()
+
+
+def _failure_types() -> tuple[type[BaseException], ...]:
+    """What a dead worker raises: torchrl's RuntimeError locally, a RayError under Ray."""
+    try:
+        from ray.exceptions import RayError
+    except ImportError:
+        return (RuntimeError,)
+    return (RuntimeError, RayError)
+
+
+def batches(collector: BaseCollector) -> Iterator[TensorDictBase]:
+    """The collector's batches; a failed worker -> CollectorError with its first line."""
+    failures = _failure_types()
+    it = iter(collector)
+    while True:
+        try:
+            batch = next(it)
+        except StopIteration:
+            return
+        except failures as exc:  # e.g. "At least one process failed: worker 0 (exit code -9)."
+            reason = str(exc).strip().splitlines()[0].split(". ")[0].rstrip(".")
+            raise CollectorError(f"a collector worker failed ({reason})") from None
+        yield batch
+
+
+def log_batch(
+    logger: TensorboardLogger, batch: TensorDictBase, step: int, families: list[str]
+) -> None:
+    """Episode return and success per family (``families``: the mixture's, in its order, as
+    ``family_id`` counts them) from the episodes that ended in this batch."""
+    done = batch.get(("next", keys.DONE)).reshape(-1)
+    if not done.any():
+        return
+    ret = batch.get(("next", "episode_reward")).reshape(-1)[done]
+    success = batch.get(("next", "success")).reshape(-1)[done].float()
+    family = batch.get(("next", "family_id")).reshape(-1)[done]
+    logger.log_scalar("train/episode_return", ret.mean().item(), step)
+    logger.log_scalar("train/success", success.mean().item(), step)
+    logger.log_scalar("train/episodes", int(done.sum()), step)
+    for i, name in enumerate(map(family_name, families)):
+        mask = family == i
+        if mask.any():
+            logger.log_scalar(f"train/success_{name}", success[mask].mean().item(), step)
+    for term in batch.get(("next", "rewards")).keys():  # noqa: SIM118 (iterating a TensorDict walks its batch)
+        value = batch.get(("next", "rewards", term)).float().sum() / done.sum()
+        logger.log_scalar(f"reward_terms/{term}", value.item(), step)

@@ -1,0 +1,195 @@
+"""The learner: one PPO iteration on a collected batch, and everything a checkpoint holds.
+
+An iteration scales the rewards, computes GAE at the planning step, runs PPO epochs over
+minibatches drawn without replacement (the first ``critic_warmup`` iterations train only the
+critic), and refreshes the collectors' copy of the actor. It runs on the learner's device; the
+batch arrives from the collectors on the CPU.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+from torchrl.objectives.value import GAE
+from torchrl.record.loggers import TensorboardLogger
+
+from rl_bridge import keys
+from rl_bridge.checkpoint import Checkpoint, capture_rng, load_checkpoint, restore_rng
+from rl_bridge.config import param, to_dict
+from rl_bridge.errors import CheckpointError
+from rl_bridge.ppo_math import explained_variance
+from rl_bridge.train.common import NonFiniteGuard
+from rl_bridge.train.policy_kit import PolicyKit, build_policy
+
+if TYPE_CHECKING:
+    from rl_bridge.train.finetune import FinetuneConfig
+
+CHECKPOINT_KIND = "finetune"
+
+
+@dataclass
+class OptimConfig:
+    lr_actor: float = param(3e-5, "AdamW learning rate of the scene encoder and denoiser", gt=0)
+    lr_classifier: float | None = param(
+        None, "AdamW learning rate of the anchor classifier (null: lr_actor)", gt=0
+    )
+    lr_critic: float = param(1e-3, "AdamW learning rate of the critic", gt=0)
+    epochs: int = param(2, "PPO epochs per collected batch", ge=1)
+    minibatch: int = param(64, "planning steps per PPO minibatch", ge=1)
+    gamma: float = param(0.99, "discount per planning step (0.5 s)", gt=0, le=1)
+    lmbda: float = param(0.95, "GAE lambda", ge=0, le=1)
+    reward_scale: float = param(0.1, "multiplies rewards before GAE", gt=0)
+    critic_warmup: int = param(3, "first iterations that train only the critic", ge=0)
+    grad_clip: float = param(1.0, "max gradient norm of each network", gt=0)
+    target_kl: float | None = param(
+        None, "stop an iteration's PPO epochs once the anchor's approx KL passes this", gt=0
+    )
+    demo_batch: int = param(32, "demonstration frames per minibatch for the IL term", ge=1)
+    nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
+
+
+class Learner:
+    """The policy kit, the critic's optimiser and the run's counters, on ``device``."""
+
+    def __init__(self, cfg: FinetuneConfig, device: torch.device, resume: bool = False) -> None:
+        self.cfg = cfg
+        self.device = device
+        self.kit: PolicyKit = build_policy(cfg, device, resume)
+        self.critic = self.kit.critic
+        self.critic_opt = torch.optim.AdamW(
+            self.critic.parameters(), lr=cfg.optim.lr_critic, weight_decay=0.0
+        )
+        self.gae = GAE(gamma=cfg.optim.gamma, lmbda=cfg.optim.lmbda, value_network=self.critic)
+        self.buffer = ReplayBuffer(
+            storage=LazyTensorStorage(cfg.collector.frames_per_batch, device=device),
+            sampler=SamplerWithoutReplacement(),
+            batch_size=cfg.optim.minibatch,
+        )
+        self.guard = NonFiniteGuard(cfg.optim.nonfinite_patience)
+        self.counters = {"iteration": 0, "frames": 0}
+        self.best = -1.0
+        self.elapsed_before = 0.0  # wall time of the earlier sessions of a resumed run
+
+    def restore(self, path: Path) -> None:
+        """Continue from a checkpoint of this run: weights, optimisers, counters, RNG."""
+        if not path.exists():
+            raise CheckpointError(f"--resume: {path} does not exist")
+        ckpt = load_checkpoint(path, kind=CHECKPOINT_KIND)
+        self.kit.load(ckpt.model)
+        self.kit.sync_collect_actor()
+        self.critic.module.load_state_dict(ckpt.model["critic"])
+        self.kit.optimizer.load_state_dict(ckpt.optimizer["actor"])
+        self.critic_opt.load_state_dict(ckpt.optimizer["critic"])
+        self.counters.update(ckpt.counters)
+        self.best = ckpt.extra["best_success"]
+        self.elapsed_before = ckpt.extra.get("elapsed_s", 0.0)
+        restore_rng(ckpt.rng)
+
+    def checkpoint(self, elapsed_s: float, evaluation: dict | None = None) -> Checkpoint:
+        return Checkpoint(
+            kind=CHECKPOINT_KIND,
+            model={**self.kit.state(), "critic": self.critic.module.state_dict()},
+            optimizer={
+                "actor": self.kit.optimizer.state_dict(),
+                "critic": self.critic_opt.state_dict(),
+            },
+            counters=dict(self.counters),
+            rng=capture_rng(),
+            config=to_dict(self.cfg),
+            extra={
+                **self.kit.extra,
+                "best_success": self.best,
+                "elapsed_s": elapsed_s,
+                "eval": evaluation or {},
+            },
+        )
+
+    def iteration(self, batch: TensorDictBase) -> dict[str, torch.Tensor | float]:
+        """One PPO iteration on a collected batch; returns its losses and diagnostics."""
+        self.counters["iteration"] += 1
+        self.counters["frames"] += batch.numel()
+        cfg = self.cfg.optim
+        batch = batch.to(self.device)
+        batch.set(("next", keys.REWARD), batch.get(("next", keys.REWARD)) * cfg.reward_scale)
+        with torch.no_grad():
+            self.gae(batch)
+        flat = batch.reshape(-1)
+        warmup = self.counters["iteration"] <= cfg.critic_warmup
+        stats = self._ppo_epochs(flat, warmup)
+        self.kit.sync_collect_actor()
+        with torch.no_grad():
+            values = self.critic(flat.select(keys.OBSERVATION).copy()).get(keys.VALUE)
+        stats["explained_variance"] = explained_variance(
+            values.reshape(-1), flat.get(keys.VALUE_TARGET).reshape(-1)
+        )
+        return stats
+
+    def _ppo_epochs(self, flat: TensorDictBase, warmup: bool) -> dict[str, torch.Tensor | float]:
+        """PPO epochs over one batch; returns the mean of every loss and diagnostic."""
+        cfg, kit, guard = self.cfg.optim, self.kit, self.guard
+        sums: dict[str, torch.Tensor] = {}
+        count = 0
+        n_mb = max(flat.numel() // cfg.minibatch, 1)
+        stop = False
+        for _ in range(cfg.epochs):
+            if stop:
+                break
+            self.buffer.empty()
+            self.buffer.extend(flat)
+            for _ in range(n_mb):
+                out = kit.loss(self.buffer.sample())
+                critic_loss = out["loss_critic"]
+                actor_loss = out["loss_objective"] + out["loss_entropy"]
+                if "loss_il" in out:
+                    actor_loss = actor_loss + out["loss_il"]
+                kit.optimizer.zero_grad(set_to_none=True)
+                self.critic_opt.zero_grad(set_to_none=True)
+                (critic_loss if warmup else critic_loss + actor_loss).backward()
+                groups = [self.critic.parameters()]
+                if not warmup:
+                    groups.append(kit.parameters)
+                if guard.check_groups(critic_loss + actor_loss.detach(), groups, cfg.grad_clip):
+                    self.critic_opt.step()
+                    if not warmup:
+                        kit.optimizer.step()
+                for k, v in out.items():
+                    sums[k] = sums.get(k, 0) + v.detach().cpu()
+                norms = guard.last_grad_norms
+                sums["grad_norm_critic"] = sums.get("grad_norm_critic", 0) + torch.tensor(norms[0])
+                if not warmup:
+                    sums["grad_norm_actor"] = sums.get("grad_norm_actor", 0) + torch.tensor(
+                        norms[1]
+                    )
+                count += 1
+                target = cfg.target_kl
+                if not warmup and target is not None and float(out["approx_kl"][0]) > target:
+                    stop = True
+                    break
+        stats: dict[str, torch.Tensor | float] = {k: v / count for k, v in sums.items()}
+        stats["approx_kl_mean"] = float(stats["approx_kl"].mean())
+        stats["skipped_updates"] = guard.skipped
+        stats["warmup"] = float(warmup)
+        stats["minibatches"] = count
+        return stats
+
+
+def log_stats(logger: TensorboardLogger, stats: dict, cfg: FinetuneConfig, step: int) -> None:
+    """An iteration's figures: per-decision PPO vectors as ppo/<name>/<decision>, losses under
+    losses/, the rest under train/."""
+    for k, v in stats.items():
+        if isinstance(v, torch.Tensor) and v.ndim == 1:
+            for j, x in enumerate(v.tolist()):
+                name = "anchor" if j == 0 else f"step_{j:02d}"
+                if cfg.policy == "gaussian":
+                    name = "plan"
+                logger.log_scalar(f"ppo/{k}/{name}", x, step)
+        else:
+            group = "losses" if k.startswith("loss") else "train"
+            logger.log_scalar(f"{group}/{k}", float(v), step)
+    logger.log_scalar("train/min_std_sample", cfg.actor.min_std_sample, step)
+    logger.log_scalar("train/min_std_logprob", cfg.actor.min_std_logprob, step)
