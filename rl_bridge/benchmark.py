@@ -150,12 +150,12 @@ def bench_finetune(
 
 
 def _plans_per_s(
-    backend: str, actor: BridgeActor, env_cfg: TrainEnvConfig, frames: int, workers: int
+    backend: str, actor: BridgeActor, env_cfg: TrainEnvConfig, batch: int, n: int, workers: int
 ) -> float:
-    """Planning steps per second of fine-tuning's collector of ``backend``, after its first
-    batch (which includes the workers' start-up and, under Ray, the runtime's)."""
+    """Planning steps per second of fine-tuning's collector of ``backend`` over ``n`` batches,
+    after a first one (which includes the workers' start-up and, under Ray, the runtime's)."""
     cfg = CollectorConfig(
-        backend=backend, workers=workers, frames_per_batch=frames // 4, total_frames=frames
+        backend=backend, workers=workers, frames_per_batch=batch, total_frames=batch * (n + 1)
     )
     got, start = 0, 0.0
     with open_collector(cfg, env_cfg, actor, seed=0, start_frames=0, threads=1) as collector:
@@ -173,11 +173,16 @@ def _plans_per_s(
 
 
 def bench_collect(
-    frames: int = 1_200, workers: int = 2, policy_steps: int = 150, backend: str = "local"
+    batch: int = 640,
+    batches: int = 8,
+    workers: int = 2,
+    policy_steps: int = 150,
+    backend: str = "local",
 ) -> dict[str, float]:
     """Collection speed with the stochastic actor: planning steps/s of the 2-worker collector
-    fine-tuning runs (``local``: torchrl MultiSyncCollector), control steps/s, and the share of
-    a planning step spent in the policy (timed in one process: actor call vs PlanEnv step).
+    fine-tuning runs (``local``: torchrl MultiSyncCollector) at its default batch of 640 plans,
+    control steps/s, and the share of a planning step spent in the policy (timed in one
+    process: actor call vs PlanEnv step).
     ``backend="ray"`` also times the Ray backend on the same envs per worker, right after the
     local one, and gives ``ratio`` = ray / local.
     """
@@ -202,9 +207,9 @@ def bench_collect(
                 if td.get("done").any():
                     td = env.reset()
         env.close()
-        speeds = {"local": _plans_per_s("local", actor, env_cfg, frames, workers)}
+        speeds = {"local": _plans_per_s("local", actor, env_cfg, batch, batches, workers)}
         if backend == "ray":
-            speeds["ray"] = _plans_per_s("ray", actor, env_cfg, frames, workers)
+            speeds["ray"] = _plans_per_s("ray", actor, env_cfg, batch, batches, workers)
             speeds["ratio"] = speeds["ray"] / speeds["local"]
     finally:
         torch.set_num_threads(threads)
@@ -214,4 +219,5 @@ def bench_collect(
         "policy_share": policy_s / (policy_s + env_s),
         "workers": workers,
         "envs_per_worker": env_cfg.envs_per_worker,
+        "plans_per_batch": batch,
     }
