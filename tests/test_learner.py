@@ -1,0 +1,113 @@
+"""The fine-tuning loop's pieces on their own: one PPO iteration (critic warm-up, then the
+actor), the checkpoint round trip of a learner, the collectors' actor copy, the learner device."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import torch
+
+from rl_bridge.benchmark import write_random_init
+from rl_bridge.checkpoint import load_checkpoint, save_checkpoint
+from rl_bridge.config import load_config
+from rl_bridge.errors import ConfigError
+from rl_bridge.policy import PlannerConfig
+from rl_bridge.train.collection import open_collector
+from rl_bridge.train.common import resolve_device
+from rl_bridge.train.finetune import FinetuneConfig, check_config
+from rl_bridge.train.learner import Learner
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_PLANNER = ["n_anchors=6", "n_steps=4", "net.d_model=16", "net.heads=2",
+                "net.time_features=8", "net.critic_hidden=8"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory) -> tuple[FinetuneConfig, list]:
+    """A tiny config from a random planner, and two batches its local collector gathered."""
+    root = tmp_path_factory.mktemp("learner")
+    init = write_random_init(root, load_config(PlannerConfig, None, TINY_PLANNER))
+    cfg = load_config(
+        FinetuneConfig, ROOT / "configs" / "tiny" / "finetune.yaml",
+        [f"init={init}", f"out={root / 'run'}", "collector.workers=1"],
+    )  # fmt: skip
+    learner = Learner(cfg, torch.device("cpu"))
+    with open_collector(cfg.collector, cfg.env, learner.kit.collect_actor, 0, 0, 1) as collector:
+        batches = [b.clone() for b in collector]
+    return cfg, batches
+
+
+def _params(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+
+def _changed(before: dict, module: torch.nn.Module) -> bool:
+    return any(not torch.equal(v, module.state_dict()[k]) for k, v in before.items())
+
+
+def test_an_iteration_trains_the_critic_first_then_the_actor(setup):
+    cfg, batches = setup
+    learner = Learner(cfg, torch.device("cpu"))
+    assert cfg.optim.critic_warmup == 1 and learner.kit.collect_actor is learner.kit.actor
+    actor, critic = _params(learner.kit.actor), _params(learner.critic)
+    stats = learner.iteration(batches[0].clone())
+    assert stats["warmup"] == 1.0 and learner.counters == {"iteration": 1, "frames": 32}
+    assert not _changed(actor, learner.kit.actor) and _changed(critic, learner.critic)
+    stats = learner.iteration(batches[1].clone())
+    assert stats["warmup"] == 0.0 and learner.counters == {"iteration": 2, "frames": 64}
+    assert _changed(actor, learner.kit.actor)
+    assert stats["minibatches"] == cfg.optim.epochs * 32 // cfg.optim.minibatch
+    for key in ("loss_objective", "loss_critic", "loss_il", "approx_kl", "explained_variance"):
+        assert key in stats
+
+
+def test_a_learner_restores_what_it_saved(setup, tmp_path):
+    cfg, batches = setup
+    learner = Learner(cfg, torch.device("cpu"))
+    for batch in batches:
+        learner.iteration(batch.clone())
+    learner.best = 0.5
+    path = save_checkpoint(tmp_path / "last.pt", learner.checkpoint(elapsed_s=12.0))
+    again = Learner(cfg, torch.device("cpu"), resume=True)
+    again.restore(path)
+    assert again.counters == learner.counters and again.best == 0.5
+    assert again.elapsed_before == 12.0
+    for a, b in ((learner.kit.actor, again.kit.actor), (learner.critic, again.critic)):
+        assert not _changed(_params(a), b)
+    saved, restored = (x.kit.optimizer.state_dict()["state"] for x in (learner, again))
+    assert restored and all(
+        torch.equal(v["exp_avg"], saved[k]["exp_avg"]) for k, v in restored.items()
+    )
+    assert load_checkpoint(path).config == learner.checkpoint(0.0).config
+
+
+def test_a_separate_collect_actor_gets_the_learners_weights(setup):
+    cfg, batches = setup
+    learner = Learner(cfg, torch.device("cpu"))
+    learner.kit.collect_actor = copy.deepcopy(learner.kit.actor)  # as on a GPU learner
+    before = _params(learner.kit.collect_actor)
+    for batch in batches:
+        learner.iteration(batch.clone())
+    assert _changed(before, learner.kit.collect_actor)
+    assert not _changed(_params(learner.kit.actor), learner.kit.collect_actor)
+
+
+def test_device_auto_is_the_cpu_without_a_gpu(monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert resolve_device("auto", "device") == torch.device("cpu")
+    assert resolve_device("cpu", "device") == torch.device("cpu")
+    with pytest.raises(ConfigError, match="'device': cuda was asked for but torch sees no GPU"):
+        resolve_device("cuda", "device")
+
+
+def test_ray_batches_must_split_over_the_workers(setup):
+    cfg, _ = setup
+    bad = load_config(
+        FinetuneConfig, None,
+        [f"init={cfg.init}", "collector.backend=ray", "collector.workers=3",
+         "collector.frames_per_batch=32"],
+    )  # fmt: skip
+    with pytest.raises(ConfigError, match=r"'collector\.frames_per_batch': 32 does not split"):
+        check_config(bad)
