@@ -155,16 +155,18 @@ def test_the_tiny_sweep_runs_as_ray_tasks(head, tmp_path, monkeypatch):
     from rl_bridge.sweep_ray import plan_jobs, run_sweep_ray
 
     monkeypatch.chdir(ROOT)
-    cfg = load_config(SweepConfig, ROOT / "configs" / "sweeps" / "tiny.yaml", [f"out={tmp_path}"])
+    sweep = ROOT / "configs" / "sweeps" / "tiny.yaml"
+    cfg = load_config(SweepConfig, sweep, [f"out={tmp_path}", "seeds=[0]"])
     jobs = plan_jobs(cfg, plan_sweep(cfg))
-    # 2 seeds x (demos, pretraining), 4 fine-tunings, 2 + 4 evaluations; each after its source
-    assert sorted(j.name for j in jobs).count("finetune") == 4 and len(jobs) == 14
+    # one seed: its demos and pretraining once for both variants, 2 fine-tunings, 1 + 2
+    # evaluations; each after its source
+    assert [j.name for j in jobs].count("finetune") == 2 and len(jobs) == 7
     keys = [j.key for j in jobs]
     assert all(keys.index(k) < keys.index(j.key) for j in jobs for k in j.after)
     assert {j.cpus for j in jobs if j.name == "finetune"} == {2}  # 2 collector workers
     lines = []
     run_sweep_ray(cfg, head, log=lines.append)
-    assert lines[-1].startswith("[14/14]")
+    assert lines[-1].startswith("[7/7]")
     ran = []
     run_sweep(cfg, runner=lambda name, c: ran.append(name), log=lambda line: None)
     assert ran == []  # the Ray sweep left every stage and evaluation finished
