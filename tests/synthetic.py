@@ -5,7 +5,9 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
+from rl_bridge.config import load_config
 from rl_bridge.data import frames_from
+from rl_bridge.policy import PlannerConfig
 
 # Overrides of a planner that trains in seconds (pretraining and aggregation tests).
 TINY_PLANNER = [
@@ -16,6 +18,11 @@ TINY_PLANNER = [
     "planner.net.time_features=8",
     "planner.net.critic_hidden=8",
 ]
+
+
+def tiny_planner() -> PlannerConfig:
+    """TINY_PLANNER as a config of its own (a random planner that fine-tunes in seconds)."""
+    return load_config(PlannerConfig, None, [o.removeprefix("planner.") for o in TINY_PLANNER])
 
 
 def demo_frames(n: int = 320) -> TensorDict:

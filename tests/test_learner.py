@@ -8,27 +8,25 @@ from pathlib import Path
 
 import pytest
 import torch
+from synthetic import tiny_planner
 
 from rl_bridge.benchmark import write_random_init
 from rl_bridge.checkpoint import load_checkpoint, save_checkpoint
 from rl_bridge.config import load_config
 from rl_bridge.errors import ConfigError
-from rl_bridge.policy import PlannerConfig
 from rl_bridge.train.collection import open_collector
 from rl_bridge.train.common import resolve_device
 from rl_bridge.train.finetune import FinetuneConfig, check_config
 from rl_bridge.train.learner import Learner
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY_PLANNER = ["n_anchors=6", "n_steps=4", "net.d_model=16", "net.heads=2",
-                "net.time_features=8", "net.critic_hidden=8"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory) -> tuple[FinetuneConfig, list]:
     """A tiny config from a random planner, and two batches its local collector gathered."""
     root = tmp_path_factory.mktemp("learner")
-    init = write_random_init(root, load_config(PlannerConfig, None, TINY_PLANNER))
+    init = write_random_init(root, tiny_planner())
     cfg = load_config(
         FinetuneConfig, ROOT / "configs" / "tiny" / "finetune.yaml",
         [f"init={init}", f"out={root / 'run'}", "collector.workers=1"],

@@ -16,19 +16,19 @@ from pathlib import Path
 
 import pytest
 import torch
+from synthetic import tiny_planner
 
 from rl_bridge.actor import ActorConfig, BridgeActor
 from rl_bridge.benchmark import random_planner, write_random_init
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import load_config
 from rl_bridge.errors import ConfigError
-from rl_bridge.policy import PlannerConfig
 from rl_bridge.report import read_scalars
 from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
 from rl_bridge.train.collection import CollectorConfig, TrainEnvConfig, open_collector
 from rl_bridge.train.finetune import FinetuneConfig, finetune
 
-if not os.environ.get("CI"):
+if not os.environ.get("CI"):  # CI must have the extra: there a missing Ray fails, never skips
     pytest.importorskip("ray")
 import ray
 
@@ -52,12 +52,6 @@ def head() -> str:
     del os.environ["RAY_AUTH_MODE"]
 
 
-def _tiny_planner() -> PlannerConfig:
-    overrides = ["n_anchors=6", "n_steps=4", "net.d_model=16", "net.heads=2",
-                 "net.time_features=8", "net.critic_hidden=8"]  # fmt: skip
-    return load_config(PlannerConfig, None, overrides)
-
-
 def _batches(backend: str, address: str, actor: BridgeActor) -> list:
     cfg = CollectorConfig(backend=backend, workers=2, frames_per_batch=32, total_frames=64)
     cfg = replace(cfg, ray=replace(cfg.ray, address=address))
@@ -76,7 +70,7 @@ def _batches(backend: str, address: str, actor: BridgeActor) -> list:
 
 
 def test_ray_actors_collect_the_batches_of_the_local_workers(head):
-    actor = BridgeActor(random_planner(_tiny_planner()).eval(), ActorConfig(finetune_steps=2))
+    actor = BridgeActor(random_planner(tiny_planner()).eval(), ActorConfig(finetune_steps=2))
     local, remote = _batches("local", head, actor), _batches("ray", head, actor)
     assert len(local) == len(remote) == 2
     for a, b in zip(local, remote, strict=True):
@@ -107,7 +101,7 @@ def _finetune_cfg(root: Path, init: Path, backend: str, head: str, frames: int) 
 def test_a_ray_run_equals_a_local_run_and_resumes(head, tmp_path):
     """The same seeded run on both backends, each stopped after one iteration and resumed:
     the same weights, counters and TensorBoard keys."""
-    init = write_random_init(tmp_path, _tiny_planner())
+    init = write_random_init(tmp_path, tiny_planner())
     for backend in ("local", "ray"):
         finetune(_finetune_cfg(tmp_path, init, backend, head, 32))
         finetune(_finetune_cfg(tmp_path, init, backend, head, 64), resume=True)
@@ -124,7 +118,7 @@ def test_a_ray_run_equals_a_local_run_and_resumes(head, tmp_path):
 
 
 def test_a_dead_ray_actor_stops_the_run_with_last_pt_saved(head, tmp_path):
-    init = write_random_init(tmp_path, _tiny_planner())
+    init = write_random_init(tmp_path, tiny_planner())
     out = tmp_path / "ft"
     args = [sys.executable, str(ROOT / "scripts" / "finetune_rl.py"), "--config",
             str(ROOT / "configs" / "tiny" / "finetune.yaml"), f"init={init}", f"out={out}",
