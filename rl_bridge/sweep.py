@@ -35,8 +35,11 @@ from rl_bridge.pipeline import (
     training_stages,
 )
 
-# Keys that only say where a stage reads or writes: they never make two stages different.
+# Keys that only say where a stage reads or writes, or where it runs (the Ray collector backend
+# collects the local backend's batches; a GPU learner does the same maths, up to rounding): they
+# never make two stages different, so a sweep begun here can be finished on a cluster.
 PATH_KEYS = ("out", "data", "init", "aggregate")
+RUNTIME_KEYS = ("device", "collector.backend", "collector.ray")
 SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
 
 
@@ -94,6 +97,12 @@ def _digest(*parts: Any) -> str:
 
 def _stage_key(cfg: Any, upstream: str) -> str:
     content = {k: v for k, v in to_dict(cfg).items() if k not in PATH_KEYS}
+    for key in RUNTIME_KEYS:
+        *parents, leaf = key.split(".")
+        node = content
+        for part in parents:
+            node = node.get(part, {})
+        node.pop(leaf, None)
     return _digest(content, upstream)
 
 

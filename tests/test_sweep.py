@@ -138,3 +138,15 @@ def test_a_seed_means_a_run(sweep, tmp_path):
         assert a[net].keys() == b[net].keys()
         for key in a[net]:
             assert torch.equal(a[net][key], b[net][key]), (net, key)
+
+
+def test_where_a_stage_runs_does_not_make_it_another_stage(tmp_path):
+    cfg = _cfg(tmp_path)
+    moved = ["finetune.device=auto", "finetune.collector.backend=ray",
+             "finetune.collector.ray.address=auto"]  # fmt: skip
+    keys = [
+        [s.key for s in plan_sweep(replace(cfg, overrides=[*cfg.overrides, *extra]))[0].stages]
+        for extra in ([], moved, ["finetune.loss.il_coef=0.5"])
+    ]
+    assert keys[0] == keys[1]  # a run begun here can be finished on a cluster
+    assert keys[0][:2] == keys[2][:2] and keys[0][2] != keys[2][2]
