@@ -28,6 +28,9 @@ from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
 from rl_bridge.train.collection import CollectorConfig, TrainEnvConfig, open_collector
 from rl_bridge.train.finetune import FinetuneConfig, finetune
 
+# The test head runs on the loopback without token authentication (Ray's default is on), and so
+# must every driver that joins it, this process included: Ray reads the mode once per process.
+os.environ["RAY_AUTH_MODE"] = "disabled"
 if not os.environ.get("CI"):  # CI must have the extra: there a missing Ray fails, never skips
     pytest.importorskip("ray")
 import ray
@@ -38,9 +41,8 @@ RAY = str(Path(sys.executable).parent / "ray")
 
 @pytest.fixture(scope="module")
 def head() -> str:
-    """A Ray head of 2 CPUs on a free port; its address. Token authentication (Ray's default)
-    is off for this head and the runs that join it: a test cluster on the loopback."""
-    os.environ["RAY_AUTH_MODE"] = "disabled"
+    """A Ray head of 2 CPUs on a free port; its address (``ray stop`` at the end stops every
+    Ray on the machine: run these tests where no other Ray runs)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -49,7 +51,6 @@ def head() -> str:
     subprocess.run(cmd, check=True, capture_output=True, timeout=180)
     yield f"127.0.0.1:{port}"
     subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120)
-    del os.environ["RAY_AUTH_MODE"]
 
 
 def _batches(backend: str, address: str, actor: BridgeActor) -> list:
