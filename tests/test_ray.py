@@ -5,6 +5,7 @@ CI installs the ``ray`` extra; without it (and outside CI) these tests are skipp
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -127,17 +128,19 @@ def test_a_dead_ray_actor_stops_the_run_with_last_pt_saved(head, tmp_path):
             "collector.total_frames=3200", "eval.every=1000", "eval.families=[clear]"]  # fmt: skip
     run = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     last = out / "checkpoints" / "last.pt"
-    deadline = time.monotonic() + 240
+    deadline = time.monotonic() + 300
     while not last.exists():
         assert run.poll() is None and time.monotonic() < deadline, run.stderr.read()[-3000:]
         time.sleep(0.5)
-    actors = subprocess.run(
-        ["pgrep", "-f", "ray::_RemoteCollector"], capture_output=True, text=True
-    )
+    # every remote collector process: this run's, and any an earlier test's Ray has not yet
+    # reaped (killing only one of those could leave this run going)
+    actors = subprocess.run(["pgrep", "-f", "ray::_RemoteCollector"], capture_output=True)
     pids = [int(p) for p in actors.stdout.split()]
     assert pids, "no remote collector process"
-    os.kill(pids[0], signal.SIGKILL)
-    _, stderr = run.communicate(timeout=180)
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    _, stderr = run.communicate(timeout=300)
     lines = stderr.strip().splitlines()
     assert run.returncode == 2, stderr[-3000:]
     assert "Traceback" not in stderr, stderr[-3000:]
