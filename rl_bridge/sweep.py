@@ -203,10 +203,11 @@ class Timings:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.path.write_text(json.dumps(self.data, indent=2) + "\n")
 
-    def eta(self, todo: list[tuple[Run, str, str]]) -> str:
-        """Remaining time from the mean of each stage's measured times ("?" before any)."""
+    def eta(self, stages: list[str]) -> str:
+        """Remaining time of the stages still to do (their names), from the mean of each
+        stage's measured times."""
         total, unknown = 0.0, 0
-        for _, stage, _ in todo:
+        for stage in stages:
             times = self.data.get(stage)
             if times:
                 total += sum(times) / len(times)
@@ -264,7 +265,7 @@ def run_sweep(
                 continue
             log(
                 f"[{i}/{len(runs)}] {run.label}: {stage.name} ({stage.out.name}); "
-                f"sweep ETA {timings.eta(_pending(runs))}"
+                f"sweep ETA {timings.eta([stage for _, stage, _ in _pending(runs)])}"
             )
             tick = time.monotonic()
             runner(stage.name, stage.cfg)

@@ -180,7 +180,7 @@ def _wait(ray, jobs: dict[Any, Job], timings: Timings, log: Callable[[str], None
         if seconds is not None:
             timings.add(stage, seconds)
         took = f" in {seconds / 60:.1f} min" if seconds else ""
-        work = timings.eta([(None, jobs[ref].name.split()[0], None) for ref in pending])
+        work = timings.eta([jobs[ref].name.split()[0] for ref in pending])
         log(
             f"[{total - len(pending)}/{total}] {job.label}: {job.name} done{took}; "
             f"work left {work} of one-at-a-time time"

@@ -30,7 +30,7 @@ from rl_bridge.train.collection import CollectorConfig, TrainEnvConfig, open_col
 from rl_bridge.train.finetune import FinetuneConfig, finetune
 
 # The test head runs on the loopback without token authentication (Ray's default is on), and so
-# must every driver that joins it, this process included: Ray reads the mode once per process.
+# must every driver that joins it: this process and the runs it starts inherit the setting.
 os.environ["RAY_AUTH_MODE"] = "disabled"
 if not os.environ.get("CI"):  # CI must have the extra: there a missing Ray fails, never skips
     pytest.importorskip("ray")
