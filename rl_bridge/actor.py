@@ -2,18 +2,23 @@
 
 One planning step samples the anchor index k ~ Categorical(softmax(h_phi(z) / tau)) and runs the
 bridge with eta = 1 (the exact bridge posterior) and a std floor, so every transition is a
-Gaussian with an exact log-density. A temperature tau < 1 keeps the sampled anchors near the
-classifier's argmax, the one evaluation drives with. The last K_ft transitions belong to the
-trainable planner and get a PPO term each; the earlier ones run a frozen copy of the pretrained
-planner. Under
+Gaussian with an exact log-density. The ablation generators (rl_bridge.policy) run the same way:
+full diffusion has no anchor decision (its log-prob column is 0, and the loss leaves it out) and
+starts from x_T ~ N(0, I); truncated diffusion starts from the sampled anchor noised to
+truncate_t. Neither start draw depends on the weights, so neither adds a log-prob term.
+A temperature tau < 1 keeps the sampled anchors near the classifier's argmax, the one
+evaluation drives with. The last K_ft transitions belong to the trainable planner and get a PPO
+term each; the earlier ones run a frozen copy of the pretrained planner. Under
 ``set_exploration_type(DETERMINISTIC)`` (or no exploration context) the actor is the pretrained
-procedure: classifier argmax and the eta = 0 chain.
+procedure: classifier argmax and the eta = 0 chain from the start's mean.
 
 Shapes:
     B: planning steps (flattened batch), N, F: observation rows and features, D: plan dim (21),
-    S: bridge steps (20), K: K_ft fine-tuned transitions.
-    observation (..., N, F) -> action (..., D) raw; anchor (...,) int64; chain (..., K + 1, D)
-    normalised states entering and leaving the fine-tuned window; action_log_prob (..., 1 + K).
+    S: bridge steps (20), K: K_ft fine-tuned transitions, D_p: what the planner generates (21
+    geometric, 20 temporal).
+    observation (..., N, F) -> action (..., D) raw geometric plan; anchor (...,) int64; chain
+    (..., K + 1, D_p) normalised states entering and leaving the fine-tuned window;
+    action_log_prob (..., 1 + K).
 """
 
 from __future__ import annotations
@@ -87,22 +92,38 @@ class BridgeActor(TensorDictModuleBase):
         return td
 
     def act(
-        self, obs: Tensor, stochastic: bool, generator: torch.Generator | None = None
+        self,
+        obs: Tensor,
+        stochastic: bool,
+        generator: torch.Generator | None = None,
+        anchor_rank: int = 1,
     ) -> dict[str, Tensor]:
-        """obs (B, N, F) -> {action, anchor, chain, action_log_prob}; the chain loop of a plan."""
+        """obs (B, N, F) -> {action, anchor, chain, action_log_prob}; the chain loop of a plan.
+
+        Deterministic, it plans with the classifier's anchor_rank-th most likely anchor
+        (1: argmax, the planner's own procedure)."""
         planner, cfg = self.planner, self.cfg
         ctx = planner.encode(obs)
         ref_ctx = self.reference.encode(obs) if self.reference is not None else None
-        logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
-        if stochastic:
-            probs = logits.softmax(-1)
-            anchor = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
+        if not planner.uses_anchors:
+            anchor = planner.select_anchor(ctx, anchor_rank)
+            log_probs = [obs.new_zeros(obs.shape[0])]
         else:
-            anchor = logits.argmax(-1)
-        log_probs = [logits.log_softmax(-1).gather(-1, anchor.unsqueeze(-1)).squeeze(-1)]
+            logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
+            if stochastic:
+                probs = logits.softmax(-1)
+                anchor = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
+            elif anchor_rank == 1:
+                anchor = logits.argmax(-1)
+            else:
+                anchor = planner.select_anchor(ctx, anchor_rank)
+            log_probs = [logits.log_softmax(-1).gather(-1, anchor.unsqueeze(-1)).squeeze(-1)]
         eta, floor = (cfg.eta, cfg.min_std_sample) if stochastic else (0.0, 0.0)
-        x_T = planner.anchors[anchor]
-        x = x_T
+        noise = None
+        if stochastic and planner.cfg.generator != "bridge":
+            shape = (obs.shape[0], planner.plan_dim)
+            noise = torch.randn(shape, generator=generator, dtype=obs.dtype, device=obs.device)
+        x, x_T = planner.chain_start(anchor, noise)
         states = []
         for i, (t, s) in enumerate(zip(planner.times[:-1], planner.times[1:], strict=True)):
             tuned = i >= self.first_tuned
@@ -120,7 +141,7 @@ class BridgeActor(TensorDictModuleBase):
                 states.append(x_next)
             x = x_next
         return {
-            keys.ACTION: planner.denormalize(x),
+            keys.ACTION: planner.to_plan(x),
             keys.ANCHOR: anchor,
             keys.CHAIN: torch.stack(states, 1),
             keys.LOG_PROB: torch.stack(log_probs, -1),
@@ -135,11 +156,14 @@ class BridgeActor(TensorDictModuleBase):
         planner, cfg = self.planner, self.cfg
         b, k = chain.shape[0], chain.shape[1] - 1
         ctx = planner.encode(obs)
-        logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
-        log_softmax = logits.log_softmax(-1)
-        entropy = -(log_softmax.exp() * log_softmax).sum(-1)
-        anchor_lp = log_softmax.gather(-1, anchor.unsqueeze(-1))
-        x_T = planner.anchors[anchor].repeat_interleave(k, 0)
+        if planner.uses_anchors:
+            logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
+            log_softmax = logits.log_softmax(-1)
+            entropy = -(log_softmax.exp() * log_softmax).sum(-1)
+            anchor_lp = log_softmax.gather(-1, anchor.unsqueeze(-1))
+        else:
+            entropy, anchor_lp = chain.new_zeros(b), chain.new_zeros(b, 1)
+        x_T = planner.condition(anchor).repeat_interleave(k, 0)
         x_t = chain[:, :-1].reshape(b * k, -1)
         x_s = chain[:, 1:].reshape(b * k, -1)
         t = self.t_from.repeat(b).unsqueeze(-1)

@@ -23,6 +23,7 @@ import torch
 from tensordict import TensorDict
 
 from rl_bridge.errors import DatasetError
+from rl_bridge.trajectory import geometric_to_temporal, split_plan
 
 DATASET_FORMAT_VERSION = 1
 FRAME_KEYS = ("observation", "expert_plan", "temporal", "episode", "step", "seed", "family")
@@ -74,15 +75,17 @@ def filter_frames(
 
 def frames_from(obs: torch.Tensor, expert_plan: torch.Tensor, episode_length: int) -> TensorDict:
     """Frames of the dataset layout from observations (N, V, F) and plans (N, P), cut into
-    episodes of ``episode_length`` frames (episode i has seed i, family 0, no temporal plan):
-    how the benchmarks and tests build demonstrations without running the expert."""
+    episodes of ``episode_length`` frames (episode i has seed i, family 0; the temporal plan is
+    the plan driven at its target speed): how the benchmarks and tests build demonstrations
+    without running the expert."""
     n = obs.shape[0]
     index = torch.arange(n)
+    path, speed = split_plan(expert_plan)
     return TensorDict(
         {
             "observation": obs,
             "expert_plan": expert_plan,
-            "temporal": torch.zeros(n, 10, 2),
+            "temporal": geometric_to_temporal(path, speed),
             "episode": index // episode_length,
             "step": index % episode_length,
             "seed": index // episode_length,

@@ -69,15 +69,32 @@ def load_actor(path: str | Path) -> BridgeActor | GaussianPolicy:
     return actor_from_checkpoint(load_checkpoint(path), path)
 
 
+def check_anchor_rank(actor: BridgeActor | GaussianPolicy, rank: int, path: str | Path) -> None:
+    """Refuse an anchor rank the checkpoint's planner cannot plan with, naming both."""
+    if rank == 1:
+        return
+    planner = getattr(actor, "planner", None)
+    if planner is None or not planner.uses_anchors:
+        raise ConfigError(f"anchor rank {rank}: checkpoint {path} plans without anchors")
+    if not 1 <= rank <= planner.cfg.n_anchors:
+        raise ConfigError(
+            f"anchor rank {rank}: must be in 1..{planner.cfg.n_anchors}, the anchors of {path}"
+        )
+
+
 class CheckpointPlanner:
     """The envs' planner protocol, ``planner(obs, env) -> plan``, for a checkpoint's actor.
 
     Module-level and built from a path, so ``functools.partial(CheckpointPlanner, path)`` is the
-    picklable factory that each evaluation worker calls once.
+    picklable factory that each evaluation worker calls once. ``anchor_rank`` > 1 plans with the
+    classifier's rank-th most likely anchor instead of its argmax (the paper's sub-optimal-anchor
+    study); a planner without anchors refuses it.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, anchor_rank: int = 1) -> None:
         self.actor = load_actor(path).eval()
+        self.anchor_rank = anchor_rank
+        check_anchor_rank(self.actor, anchor_rank, path)
 
     def __call__(self, obs: np.ndarray, env: object = None) -> np.ndarray:
         return self.plan_batch(obs[None])[0]
@@ -85,5 +102,7 @@ class CheckpointPlanner:
     @torch.no_grad()
     def plan_batch(self, obs: np.ndarray) -> np.ndarray:
         """obs (n, 11, 8) -> plans (n, 21): lets the evaluation drive many episodes at once."""
-        out = self.actor.act(torch.as_tensor(obs, dtype=torch.float32), stochastic=False)
-        return out["action"].numpy()
+        obs = torch.as_tensor(obs, dtype=torch.float32)
+        if self.anchor_rank == 1:
+            return self.actor.act(obs, stochastic=False)["action"].numpy()
+        return self.actor.act(obs, stochastic=False, anchor_rank=self.anchor_rank)["action"].numpy()

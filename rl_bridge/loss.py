@@ -39,7 +39,7 @@ class PPOLossConfig:
 class BridgePPOLoss(LossModule):
     """Returns loss_objective, loss_critic, loss_entropy, loss_il and per-decision diagnostics.
 
-    `demos` yields demonstration TensorDicts (observation, expert_plan); None disables the
+    `demos` yields demonstration TensorDicts (observation, expert_plan, temporal); None disables the
     imitation term (as does il_coef = 0).
     """
 
@@ -69,12 +69,15 @@ class BridgePPOLoss(LossModule):
         old_log_prob = td.get(keys.LOG_PROB)
         # The anchor is one decision and the chain another: each gets a full-weight term (the
         # chain's transitions averaged), so a long chain does not dilute the anchor's gradient.
-        loss_anchor, clip_a, kl_a = clipped_objective(
-            log_prob[:, :1], old_log_prob[:, :1], advantage, self.clip[:1]
-        )
         loss_chain, clip_c, kl_c = clipped_objective(
             log_prob[:, 1:], old_log_prob[:, 1:], advantage, self.clip[1:]
         )
+        if self.actor.planner.uses_anchors:
+            loss_anchor, clip_a, kl_a = clipped_objective(
+                log_prob[:, :1], old_log_prob[:, :1], advantage, self.clip[:1]
+            )
+        else:  # full diffusion: no anchor decision, its log-prob column is a constant 0
+            loss_anchor, clip_a, kl_a = loss_chain.new_zeros(()), clip_c[:0], kl_c[:0]
         loss_objective = loss_anchor + loss_chain
         clip_fraction, approx_kl = torch.cat([clip_a, clip_c]), torch.cat([kl_a, kl_c])
         value = self.critic(td.select(keys.OBSERVATION).copy()).get(keys.VALUE).reshape(-1)
@@ -92,7 +95,8 @@ class BridgePPOLoss(LossModule):
         }
         if self.demos is not None and cfg.il_coef > 0:
             demo = self.demos()
-            il = self.actor.planner.il_loss(demo.get(keys.OBSERVATION), demo.get("expert_plan"))
+            planner = self.actor.planner
+            il = planner.il_loss(demo.get(keys.OBSERVATION), planner.target(demo))
             out["loss_il"] = cfg.il_coef * il["loss"]
             out["il_bridge"] = il["loss_bridge"].detach()
             out["il_cls"] = il["loss_cls"].detach()

@@ -24,7 +24,7 @@ from rl_bridge.checkpoint import finished
 from rl_bridge.collect import CollectConfig, collect_demos
 from rl_bridge.config import param, save_config
 from rl_bridge.dagger import DaggerConfig, dagger, final_checkpoint
-from rl_bridge.evaluate import CheckpointPlanner
+from rl_bridge.evaluate import CheckpointPlanner, check_anchor_rank, load_actor
 from rl_bridge.families import load_families
 from rl_bridge.report import build_report, load_result
 from rl_bridge.train.finetune import FinetuneConfig, finetune
@@ -36,6 +36,12 @@ class PipelineEvalConfig:
     episodes: int = param(50, "evaluation episodes per family", ge=1)
     families: list[str] = param(list(FAMILIES), "families to evaluate (names or YAML paths)")
     workers: int = param(2, "evaluation worker processes", ge=1)
+    anchor_rank: int = param(
+        1,
+        "plan with the classifier's n-th most likely anchor (1: argmax, the planner's own; the "
+        "paper's sub-optimal-anchor study: 2, 3, 4)",
+        ge=1,
+    )
 
 
 @dataclass
@@ -73,7 +79,12 @@ def evaluate_planner(spec: str, cfg: PipelineEvalConfig, path: Path) -> dict:
     an existing file is the finished evaluation, read back instead of run again."""
     if path.is_file():
         return json.loads(path.read_text())["results"]
-    factory = expert_planner if spec == "expert" else functools.partial(CheckpointPlanner, spec)
+    if spec == "expert":
+        factory = expert_planner
+    else:
+        if cfg.anchor_rank != 1:  # refused here, clearly, rather than in every worker
+            check_anchor_rank(load_actor(spec), cfg.anchor_rank, spec)
+        factory = functools.partial(CheckpointPlanner, spec, cfg.anchor_rank)
     start = time.monotonic()
     results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
     payload = {"planner": spec, "wall_s": time.monotonic() - start, "results": results}

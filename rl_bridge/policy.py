@@ -2,12 +2,25 @@
 
 Shapes:
     ...: leading batch dims of `plan`/`plan_top_k`; B: flattened batch, k: candidates per scene.
-    N, F: observation rows and features (NetConfig); K: anchors; D: plan dim (21); S: n_steps.
+    N, F: observation rows and features (NetConfig); K: anchors; S: n_steps.
+    D: what the planner generates, ``PLAN_SPACES[plan_space]``: 21 geometric, 20 temporal.
     obs: (..., N, F) float32 for plan/plan_top_k, (B, N, F) elsewhere.
-    raw plans: (..., D) in metres and m/s; everything the bridge sees is normalised.
+    raw plans: (..., D) in metres and m/s; everything the chain sees is normalised. What
+    `plan` returns is always the geometric plan (..., 21) that the controller tracks.
 
-Composition for the RL actor: `encode` once per observation, then `anchor_logits` and one
-`denoise` per bridge step, all on the same PlanContext.
+The paper's ablations are variants of the same planner (``PlannerConfig``), sharing the encoder,
+the classifier and the training loop: ``plan_space`` (geometric path + speed, or temporal
+waypoints) and ``generator``:
+    bridge     the diffusion bridge from the chosen anchor x_T at t = T (the paper's method);
+    full       plain VP diffusion from x_T ~ N(0, I), no anchor anywhere in the chain;
+    truncated  DiffusionDrive: plain VP diffusion started at t = truncate_t from the chosen anchor
+               noised to that time, trained to regress x_0 from noised anchors (the asymmetry the
+               paper criticises); the denoiser sees the noised anchor only, as in DiffusionDrive.
+Each runs the same n_steps DBIM/DDIM steps (rl_bridge.bridge), so each has exact per-step
+log-probs in the RL actor.
+
+Composition for the RL actor: `encode` once per observation, then `anchor_logits`,
+`chain_start` and one `denoise` per step, all on the same PlanContext.
 """
 
 from __future__ import annotations
@@ -17,11 +30,20 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
+from tensordict import TensorDictBase
 from torch import Tensor, nn
 
 from rl_bridge.anchors import N_ANCHORS, nearest_anchor
-from rl_bridge.bridge import BridgeChain, VPBridgeSchedule, bridge_chain, bridge_sample
+from rl_bridge.bridge import (
+    BridgeChain,
+    MarginalSchedule,
+    VPBridgeSchedule,
+    VPDiffusionSchedule,
+    bridge_chain,
+    bridge_sample,
+)
 from rl_bridge.config import param
+from rl_bridge.errors import ConfigError
 from rl_bridge.nets import (
     AnchorClassifier,
     Denoiser,
@@ -30,7 +52,9 @@ from rl_bridge.nets import (
     SceneCache,
     SceneEncoder,
 )
-from rl_bridge.trajectory import PLAN_DIM, Normalizer
+from rl_bridge.trajectory import PLAN_DIM, PLAN_SPACES, Normalizer, to_geometric
+
+FULL_MAX_ALPHA_T = 0.1  # full diffusion: the marginal at T is N(0, I) up to this signal scale
 
 
 @dataclass
@@ -38,16 +62,59 @@ class PlannerConfig:
     """Everything needed to rebuild a BridgePlanner besides its tensors (stored in checkpoints)."""
 
     net: NetConfig = field(default_factory=NetConfig)
+    plan_space: str = param(
+        "geometric",
+        "what the planner generates: geometric (10 path points every 5 m and a target speed, "
+        "the paper's) or temporal (10 points every 0.25 s, speed implicit; driven through its "
+        "path and mean speed)",
+        choices=list(PLAN_SPACES),
+    )
+    generator: str = param(
+        "bridge",
+        "bridge (from the anchor, the paper's), full (diffusion from N(0, I), no anchor; needs "
+        "beta_d ~ 19.9) or truncated (DiffusionDrive: from the anchor noised to truncate_t)",
+        choices=["bridge", "full", "truncated"],
+    )
     n_anchors: int = param(N_ANCHORS, "anchors K from k-means (the paper's best is 60)", ge=1)
-    n_steps: int = param(20, "bridge steps from t = T to 0 when planning (paper: 20)", ge=1)
-    beta_d: float = param(2.0, "VP schedule slope of beta(t) = beta_min + beta_d t", ge=0.0)
+    n_steps: int = param(20, "chain steps from the start time to 0 when planning (paper: 20)", ge=1)
+    beta_d: float = param(
+        2.0, "VP schedule slope of beta(t) = beta_min + beta_d t (full, truncated: 19.9)", ge=0.0
+    )
     beta_min: float = param(0.1, "VP schedule beta(0)", ge=0.0)
-    T: float = param(1.0, "bridge horizon; t = T is the anchor", gt=0.0)
+    T: float = param(
+        1.0, "horizon: the bridge's anchor, or full diffusion's noise, at t = T", gt=0.0
+    )
+    truncate_t: float = param(
+        0.05, "truncated: the chain's start time (DiffusionDrive: 50 of 1000 steps)", gt=0.0
+    )
     w_bridge: float = param(1.0, "weight of the denoiser's L1 loss in il_loss", ge=0.0)
     w_cls: float = param(1.0, "weight of the anchor classifier's cross-entropy in il_loss", ge=0.0)
 
-    def schedule(self) -> VPBridgeSchedule:
-        return VPBridgeSchedule(beta_d=self.beta_d, beta_min=self.beta_min, T=self.T)
+    def schedule(self) -> MarginalSchedule:
+        """The process the chain reverses; its T is where the chain starts."""
+        if self.generator == "bridge":
+            return VPBridgeSchedule(beta_d=self.beta_d, beta_min=self.beta_min, T=self.T)
+        start = self.truncate_t if self.generator == "truncated" else self.T
+        return VPDiffusionSchedule(beta_d=self.beta_d, beta_min=self.beta_min, T=start)
+
+    def check(self) -> None:
+        """Refuse a full-diffusion schedule that does not reach N(0, I) at T (its chain's start):
+        the paper's bridge schedule (beta_d 2) keeps alpha_T = 0.58 of the plan."""
+        alpha_T = self.schedule().alpha(self.T)
+        if self.generator == "full" and alpha_T > FULL_MAX_ALPHA_T:
+            raise ConfigError(
+                f"config key 'planner.beta_d': generator 'full' starts from N(0, I), which needs "
+                f"alpha_T <= {FULL_MAX_ALPHA_T}; beta_d={self.beta_d}, beta_min={self.beta_min}, "
+                f"T={self.T} give {alpha_T:.3f} (beta_d=19.9 gives 0.007)"
+            )
+
+
+def demo_target(frames: TensorDictBase, plan_space: str) -> Tensor:
+    """The expert's plans of demonstration frames in ``plan_space``, raw (B, D): the geometric
+    plan it drove, or the same plan re-timed as temporal waypoints (stored at collection)."""
+    if plan_space == "temporal":
+        return frames.get("temporal").flatten(-2)
+    return frames.get("expert_plan")
 
 
 class PlanContext(NamedTuple):
@@ -72,16 +139,23 @@ class BridgePlanner(nn.Module):
 
     def __init__(self, cfg: PlannerConfig, anchors: Tensor, normalizer: Normalizer) -> None:
         super().__init__()
-        if anchors.shape != (cfg.n_anchors, PLAN_DIM):
+        cfg.check()
+        self.plan_dim = PLAN_SPACES[cfg.plan_space]
+        if anchors.shape != (cfg.n_anchors, self.plan_dim):
             raise ValueError(
-                f"anchors must be ({cfg.n_anchors}, {PLAN_DIM}), got {tuple(anchors.shape)}"
+                f"anchors must be ({cfg.n_anchors}, {self.plan_dim}), got {tuple(anchors.shape)}"
+            )
+        if normalizer.mean.shape != (self.plan_dim,):
+            raise ValueError(
+                f"a {cfg.plan_space} planner normalises {self.plan_dim} numbers, the normaliser "
+                f"has {normalizer.mean.shape[0]}"
             )
         self.cfg = cfg
         self.schedule = cfg.schedule()
         self.times = self.schedule.time_grid(cfg.n_steps).tolist()
         self.encoder = SceneEncoder(cfg.net)
-        self.denoiser = Denoiser(cfg.net)
-        self.classifier = AnchorClassifier(cfg.net)
+        self.denoiser = Denoiser(cfg.net, self.plan_dim)
+        self.classifier = AnchorClassifier(cfg.net, self.plan_dim)
         self.register_buffer("anchors", anchors.detach().float().clone())
         self.register_buffer("norm_mean", normalizer.mean.clone())
         self.register_buffer("norm_std", normalizer.std.clone())
@@ -97,6 +171,19 @@ class BridgePlanner(nn.Module):
     @property
     def normalizer(self) -> Normalizer:
         return Normalizer(self.norm_mean, self.norm_std)
+
+    @property
+    def uses_anchors(self) -> bool:
+        """Whether an anchor is chosen (full diffusion has none: its classifier goes unused)."""
+        return self.cfg.generator != "full"
+
+    def target(self, frames: TensorDictBase) -> Tensor:
+        """The expert's plan in this planner's space, raw (B, D), from demonstration frames."""
+        return demo_target(frames, self.cfg.plan_space)
+
+    def to_plan(self, x: Tensor) -> Tensor:
+        """Normalised chain output (..., D) -> the raw geometric plan (..., 21) to drive."""
+        return to_geometric(self.denormalize(x), self.cfg.plan_space)
 
     def normalize(self, plan: Tensor) -> Tensor:
         """Raw plan (..., D) -> normalised (..., D)."""
@@ -117,23 +204,64 @@ class BridgePlanner(nn.Module):
         """-> (B, K) logits of h_phi over the planner's anchors."""
         return self.classifier(ctx.scene, self.anchors)
 
+    def select_anchor(self, ctx: PlanContext, rank: int = 1) -> Tensor:
+        """(B,) index of the classifier's rank-th most likely anchor (1: argmax, the planner's
+        own choice; 2, 3, 4: the paper's sub-optimal-anchor study); 0s without anchors."""
+        if not self.uses_anchors:
+            if rank != 1:
+                raise ValueError("a full-diffusion planner has no anchors to rank")
+            return torch.zeros(
+                ctx.scene.tokens.shape[0], dtype=torch.long, device=self.anchors.device
+            )
+        logits = self.anchor_logits(ctx)
+        if rank == 1:
+            return logits.argmax(-1)
+        if not 1 <= rank <= logits.shape[-1]:
+            raise ValueError(f"anchor rank must be in 1..{logits.shape[-1]}, got {rank}")
+        return logits.topk(rank, dim=-1).indices[:, -1]
+
+    def condition(self, anchor: Tensor) -> Tensor:
+        """What the denoiser sees besides x_t (B, D): the bridge's anchor x_T, zeros otherwise
+        (full diffusion has no anchor; DiffusionDrive's decoder sees only the noised anchor).
+        It is also the x_T of every step, where plain diffusion's a_t = 0 drops it."""
+        x_T = self.anchors[anchor]
+        return x_T if self.cfg.generator == "bridge" else torch.zeros_like(x_T)
+
+    def chain_start(self, anchor: Tensor, noise: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """(x at the chain's start, condition), each (B, D), for anchor indices (B,).
+
+        bridge: the anchor itself. truncated: the anchor diffused to truncate_t,
+        alpha y + sigma noise. full: the noise, x_T ~ N(0, I). Without noise (the deterministic
+        planner) the start is the mean: the anchor, alpha y, or 0.
+        """
+        cond = self.condition(anchor)
+        if self.cfg.generator == "bridge":
+            return self.anchors[anchor], cond
+        _, alpha, sigma = self.schedule.coefficients(self.schedule.T)
+        mean = alpha * self.anchors[anchor] if self.cfg.generator == "truncated" else cond
+        return (mean if noise is None else mean + sigma * noise), cond
+
     def denoise(self, ctx: PlanContext, x_t: Tensor, t: float | Tensor, x_T: Tensor) -> Tensor:
-        """x_theta: x_t (B, D), t float or (B,), anchor x_T (B, D) -> x0_hat (B, D), normalised."""
+        """x_theta: x_t (B, D), t float or (B,), condition x_T (B, D) -> x0_hat (B, D),
+        normalised."""
         return self.denoiser(x_t, t, x_T, ctx.cache)
 
     def run_bridge(
         self,
         ctx: PlanContext,
-        x_T: Tensor,
+        x_start: Tensor,
+        cond: Tensor | None = None,
         eta: float = 0.0,
         min_std: float = 0.0,
         generator: torch.Generator | None = None,
     ) -> BridgeChain:
-        """The S-step reverse bridge from anchors x_T (B, D); samples (B, S + 1, D), normalised."""
+        """The S-step reverse chain from x_start (B, D) with condition cond (default: x_start,
+        the bridge's anchor); samples (B, S + 1, D), normalised."""
+        cond = x_start if cond is None else cond
         return bridge_chain(
             self.schedule,
-            lambda x, t: self.denoise(ctx, x, t, x_T),
-            x_T,
+            lambda x, t: self.denoise(ctx, x, t, cond),
+            x_start,
             self.times,
             eta,
             min_std,
@@ -144,14 +272,19 @@ class BridgePlanner(nn.Module):
 
     @torch.no_grad()
     def plan(
-        self, obs: Tensor, eta: float = 0.0, generator: torch.Generator | None = None
+        self,
+        obs: Tensor,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        anchor_rank: int = 1,
     ) -> Tensor:
-        """obs (..., N, F) -> raw plan (..., D): classifier argmax, then the S-step bridge."""
+        """obs (..., N, F) -> raw geometric plan (..., 21): classifier argmax (or the
+        anchor_rank-th anchor), then the S-step chain from its mean start."""
         flat = obs.reshape(-1, *obs.shape[-2:])
         ctx = self.encode(flat)
-        x_T = self.anchors[self.anchor_logits(ctx).argmax(-1)]
-        x0 = self.run_bridge(ctx, x_T, eta, generator=generator).samples[:, -1]
-        return self.denormalize(x0).reshape(*obs.shape[:-2], PLAN_DIM)
+        x, cond = self.chain_start(self.select_anchor(ctx, anchor_rank))
+        x0 = self.run_bridge(ctx, x, cond, eta, generator=generator).samples[:, -1]
+        return self.to_plan(x0).reshape(*obs.shape[:-2], PLAN_DIM)
 
     @torch.no_grad()
     def plan_top_k(
@@ -159,14 +292,17 @@ class BridgePlanner(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         """One plan from each of the k most likely anchors (the paper's "anchor-selected" study).
 
-        obs (..., N, F) -> (raw plans (..., k, D), anchor indices (..., k)), best anchor first.
+        obs (..., N, F) -> (raw geometric plans (..., k, 21), anchor indices (..., k)), best
+        anchor first.
         """
+        if not self.uses_anchors:
+            raise ValueError("a full-diffusion planner has no anchors to choose from")
         flat = obs.reshape(-1, *obs.shape[-2:])
         ctx = self.encode(flat)
         idx = self.anchor_logits(ctx).topk(k, dim=-1).indices  # (B, k)
-        x_T = self.anchors[idx.flatten()]
-        x0 = self.run_bridge(ctx.repeat_interleave(k), x_T, eta, generator=generator).samples
-        plans = self.denormalize(x0[:, -1]).reshape(*obs.shape[:-2], k, PLAN_DIM)
+        x, cond = self.chain_start(idx.flatten())
+        chain = self.run_bridge(ctx.repeat_interleave(k), x, cond, eta, generator=generator)
+        plans = self.to_plan(chain.samples[:, -1]).reshape(*obs.shape[:-2], k, PLAN_DIM)
         return plans, idx.reshape(*obs.shape[:-2], k)
 
     def forward(self, obs: Tensor) -> Tensor:
@@ -182,28 +318,37 @@ class BridgePlanner(nn.Module):
         normalized: bool = False,
         generator: torch.Generator | None = None,
     ) -> dict[str, Tensor]:
-        """Bridge L1 + anchor cross-entropy on a batch of demonstrations.
+        """Denoiser L1 + anchor cross-entropy on a batch of demonstrations.
 
-        obs (B, N, F); expert_plan (B, D), raw unless `normalized`. The bridge runs from the anchor
-        nearest to the expert plan (x_T), t ~ U(0, T), x_t = a_t x_T + b_t x_0 + c_t eps, and the
-        denoiser predicts x_0; the classifier learns that nearest index.
+        obs (B, N, F); expert_plan (B, D) in the planner's space (`target`), raw unless
+        `normalized`. With y the anchor nearest to the expert plan x_0 and t ~ U(0, T) (T the
+        chain's start), the denoiser predicts x_0 from
+            bridge     x_t = a_t y + b_t x_0 + c_t eps (the bridge marginal, paper Alg. 1),
+            full       x_t = alpha_t x_0 + sigma_t eps,
+            truncated  x_t = alpha_t y + sigma_t eps (the noised anchor, DiffusionDrive);
+        the classifier learns y's index (no classifier term for full diffusion).
         Returns {loss, loss_bridge, loss_cls, cls_accuracy}; only `loss` is meant for backward.
         """
         x0 = expert_plan if normalized else self.normalize(expert_plan)
         target = nearest_anchor(x0, self.anchors)
-        x_T = self.anchors[target]
+        y = self.anchors[target]
         t = self.schedule.T * torch.rand(
             x0.shape[0], generator=generator, dtype=x0.dtype, device=x0.device
         )
         noise = torch.randn(x0.shape, generator=generator, dtype=x0.dtype, device=x0.device)
-        x_t = bridge_sample(self.schedule, x0, x_T, t.unsqueeze(-1), noise)
+        clean = y if self.cfg.generator == "truncated" else x0
+        x_t = bridge_sample(self.schedule, clean, y, t.unsqueeze(-1), noise)
         ctx = self.encode(obs)
-        loss_bridge = (self.denoise(ctx, x_t, t, x_T) - x0).abs().mean()
-        logits = self.anchor_logits(ctx)
-        loss_cls = F.cross_entropy(logits, target)
+        loss_bridge = (self.denoise(ctx, x_t, t, self.condition(target)) - x0).abs().mean()
+        if self.uses_anchors:
+            logits = self.anchor_logits(ctx)
+            loss_cls = F.cross_entropy(logits, target)
+            accuracy = (logits.argmax(-1) == target).float().mean().detach()
+        else:
+            loss_cls = accuracy = x0.new_zeros(())
         return {
             "loss": self.cfg.w_bridge * loss_bridge + self.cfg.w_cls * loss_cls,
             "loss_bridge": loss_bridge,
             "loss_cls": loss_cls,
-            "cls_accuracy": (logits.argmax(-1) == target).float().mean().detach(),
+            "cls_accuracy": accuracy,
         }

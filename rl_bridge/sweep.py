@@ -3,7 +3,8 @@
 Every (variant, seed) is one run, ``out/runs/<variant>/seed_<s>/``: its resolved pipeline config
 (``config.yaml``) and ``run.json`` (the stage directories it used, their wall times, the plans
 fine-tuning used, and the evaluation JSONs). The stages themselves live under
-``out/stages/<stage>/<key>/``, keyed by a hash of the stage's config (paths left out) and of the
+``out/stages/<stage>/<key>/`` (or under ``stages``, another sweep's, to share them), keyed by a
+hash of the stage's config (paths left out) and of the
 stages upstream, so a stage whose config is identical is run once and shared: one demonstration
 set and one pretraining per seed serve every fine-tuning variant that starts from them.
 Re-running skips finished stages and runs, and resumes an interrupted one where it stopped.
@@ -41,6 +42,15 @@ from rl_bridge.pipeline import (
 PATH_KEYS = ("out", "data", "init", "aggregate")
 RUNTIME_KEYS = ("device", "collector.backend", "collector.ray")
 SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
+# Options added after sweeps had begun (the ablations' planner variants, the evaluation's anchor
+# rank): at these defaults they are left out of a key, so the stages and evaluations run before
+# the options existed keep their keys and a sweep begun then can be finished now.
+ADDED_DEFAULTS = {
+    "planner.plan_space": "geometric",
+    "planner.generator": "bridge",
+    "planner.truncate_t": 0.05,
+    "anchor_rank": 1,
+}
 
 
 @dataclass
@@ -61,7 +71,20 @@ class SweepConfig:
         {}, "variant name -> its dotted overrides (key=value); variants={...} adds to the file's"
     )
     seeds: list[int] = param([0, 1, 2], "seeds; each variant runs once per seed")
-    eval: PipelineEvalConfig = field(default_factory=lambda: PipelineEvalConfig(episodes=200))
+    stages: str | None = param(
+        None, "where stages live (null: OUT/stages); another sweep's, to share its stages"
+    )
+    imitation_only: list[str] = param(
+        [],
+        "variants whose runs end with imitation: no fine-tuning, the imitation planner evaluated",
+    )
+    eval: PipelineEvalConfig = field(
+        default_factory=lambda: PipelineEvalConfig(episodes=200),
+        metadata={
+            "help": "evaluation of every run; a variant's own eval.anchor_rank (other than 1) "
+            "replaces anchor_rank for its runs"
+        },
+    )
     ray: SweepRayConfig = field(default_factory=SweepRayConfig)
 
 
@@ -84,6 +107,7 @@ class Run:
     config: PipelineConfig
     stages: list[Stage]
     evals: dict[str, tuple[str, Path]]  # planner name -> (checkpoint, results JSON)
+    eval_cfg: PipelineEvalConfig
 
     @property
     def label(self) -> str:
@@ -95,14 +119,26 @@ def _digest(*parts: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
+def _drop(content: dict, key: str, only_if: Any = None) -> None:
+    """Remove a dotted key from a nested dict (with ``only_if``: only when it holds that)."""
+    *parents, leaf = key.split(".")
+    for part in parents:
+        content = content.get(part, {})
+    if only_if is None or content.get(leaf, only_if) == only_if:
+        content.pop(leaf, None)
+
+
+def _content(cfg: Any) -> dict:
+    content = to_dict(cfg)
+    for key, default in ADDED_DEFAULTS.items():
+        _drop(content, key, default)
+    return content
+
+
 def _stage_key(cfg: Any, upstream: str) -> str:
-    content = {k: v for k, v in to_dict(cfg).items() if k not in PATH_KEYS}
+    content = {k: v for k, v in _content(cfg).items() if k not in PATH_KEYS}
     for key in RUNTIME_KEYS:
-        *parents, leaf = key.split(".")
-        node = content
-        for part in parents:
-            node = node.get(part, {})
-        node.pop(leaf, None)
+        _drop(content, key)
     return _digest(content, upstream)
 
 
@@ -121,12 +157,13 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
     """Where each stage of a run lives: a directory per distinct stage config."""
     pipe = run_config(cfg, variant, seed)
     root = Path(cfg.out)
+    store = Path(cfg.stages) if cfg.stages else root / "stages"
     collect = pipe.collect
     k_collect = _stage_key(collect, "")
-    collect = replace(collect, out=str(root / "stages" / "collect" / k_collect))
+    collect = replace(collect, out=str(store / "collect" / k_collect))
     pre = pipe.pretrain
     k_pre = _stage_key(pre, k_collect)
-    pre = replace(pre, data=collect.out, out=str(root / "stages" / "pretrain" / k_pre))
+    pre = replace(pre, data=collect.out, out=str(store / "pretrain" / k_pre))
     imitation, k_imitation = Path(pre.out) / "checkpoints" / "best.pt", k_pre
     agg = pipe.dagger
     if agg.rounds:
@@ -135,14 +172,13 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
             agg,
             data=collect.out,
             init=str(imitation),
-            out=str(root / "stages" / "dagger" / k_imitation),
+            out=str(store / "dagger" / k_imitation),
         )
         imitation = final_checkpoint(agg.out)
+    imitation_only = variant in cfg.imitation_only
     ft = pipe.finetune
     k_ft = _stage_key(ft, k_imitation)
-    ft = replace(
-        ft, init=str(imitation), data=collect.out, out=str(root / "stages" / "finetune" / k_ft)
-    )
+    ft = replace(ft, init=str(imitation), data=collect.out, out=str(store / "finetune" / k_ft))
     stages = [
         Stage(name, key, stage_cfg)
         for (name, stage_cfg), key in zip(
@@ -151,16 +187,21 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
             strict=True,
         )
     ]
-    k_eval = _digest(to_dict(cfg.eval))
+    rank = pipe.eval.anchor_rank
+    eval_cfg = cfg.eval if rank == 1 else replace(cfg.eval, anchor_rank=rank)
+    k_eval = _digest(_content(eval_cfg))
     finetuned = Path(ft.out) / "checkpoints" / "best.pt"
     evals = {
-        "pretrained": (str(imitation), root / "stages" / "eval" / f"{k_imitation}-{k_eval}.json"),
-        "finetuned": (str(finetuned), root / "stages" / "eval" / f"{k_ft}-{k_eval}.json"),
+        "pretrained": (str(imitation), store / "eval" / f"{k_imitation}-{k_eval}.json"),
+        "finetuned": (str(finetuned), store / "eval" / f"{k_ft}-{k_eval}.json"),
     }
     if ft.policy != "bridge":  # a Gaussian baseline does not start from the imitation planner
         del evals["pretrained"]
+    if imitation_only:
+        stages = [s for s in stages if s.name != "finetune"]
+        del evals["finetuned"]
     directory = root / "runs" / variant / f"seed_{seed}"
-    return Run(variant, seed, directory, pipe, stages, evals)
+    return Run(variant, seed, directory, pipe, stages, evals, eval_cfg)
 
 
 def plan_sweep(cfg: SweepConfig) -> list[Run]:
@@ -172,6 +213,12 @@ def plan_sweep(cfg: SweepConfig) -> list[Run]:
     bad = [v for v in cfg.variants if not v or "/" in v or v.startswith(".")]
     if bad:
         raise ConfigError(f"config key 'variants': {bad} cannot name a directory")
+    unknown = [v for v in cfg.imitation_only if v not in cfg.variants]
+    if unknown:
+        raise ConfigError(
+            f"config key 'imitation_only': {unknown} are not variants; allowed: "
+            f"{', '.join(cfg.variants)}"
+        )
     load_families(cfg.eval.families, "eval.families")
     return [plan_run(cfg, v, s) for v in cfg.variants for s in cfg.seeds]
 
@@ -228,13 +275,13 @@ def write_manifest(run: Run) -> None:
     """The run's ``config.yaml`` and ``run.json`` (stages, their wall times, plans, evaluations)."""
     times = {s.name: _stage_times(s) for s in run.stages}
     save_config(run.config, run.directory)
-    ft = next(s for s in run.stages if s.name == "finetune")
+    ft = next((s for s in run.stages if s.name == "finetune"), None)
     manifest = {
         "variant": run.variant,
         "seed": run.seed,
         "stages": {s.name: {"dir": str(s.out), "key": s.key} for s in run.stages},
         "stage_wall_s": times,
-        "finetune_plans": _fine_tuning_plans(ft),
+        "finetune_plans": _fine_tuning_plans(ft) if ft else None,
         "eval": {name: str(path) for name, (_, path) in run.evals.items()},
         "done": all(path.is_file() for _, path in run.evals.values()),
     }
@@ -277,7 +324,7 @@ def run_sweep(
                 continue
             log(f"[{i}/{len(runs)}] {run.label}: evaluate {name}")
             tick = time.monotonic()
-            evaluate_planner(spec, cfg.eval, path)
+            evaluate_planner(spec, run.eval_cfg, path)
             timings.add("evaluate", time.monotonic() - tick)
         write_manifest(run)
         log(f"[{i}/{len(runs)}] {run.label}: done")

@@ -107,8 +107,9 @@ def plan_jobs(cfg: SweepConfig, runs: list[Run]) -> list[Job]:
             if str(path) in jobs or path.is_file():
                 continue
             after = waits_for(_source(run, name).key)
-            cpus = stage_cpus("evaluate", cfg.eval)
-            job = Job(str(path), run.label, f"evaluate {name}", cpus, (spec, cfg.eval, path), after)
+            cpus = stage_cpus("evaluate", run.eval_cfg)
+            work = (spec, run.eval_cfg, path)
+            job = Job(str(path), run.label, f"evaluate {name}", cpus, work, after)
             jobs[job.key] = job
     return list(jobs.values())
 
@@ -154,8 +155,9 @@ def run_sweep_ray(
 
 
 def _source(run: Run, planner: str) -> Stage:
-    """The stage that writes a run's planner: fine-tuning, or the one before it (imitation)."""
-    return run.stages[-1] if planner == "finetuned" else run.stages[-2]
+    """The stage that writes a run's planner: fine-tuning, or the last before it (imitation)."""
+    tuning = planner == "finetuned"
+    return [s for s in run.stages if (s.name == "finetune") == tuning][-1]
 
 
 def _wait(ray, jobs: dict[Any, Job], timings: Timings, log: Callable[[str], None]) -> None:

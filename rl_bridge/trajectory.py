@@ -6,7 +6,8 @@ Shapes:
           (x forward, y left) in metres, target speed v in m/s.
     path: (..., N_POINTS, 2) = (..., 10, 2), points at arc length 5, 10, ..., 50 m along the path.
     speed: (...,) in m/s.
-    waypoints: (..., N_POINTS, 2), temporal variant (ablation): position every DT_TEMPORAL s.
+    waypoints: (..., N_POINTS, 2), temporal variant (ablation): position every DT_TEMPORAL s;
+          flat (..., 20) as the temporal planner generates it (``PLAN_SPACES``).
 The ego sits at the origin at time 0 and arc length 0; neither is stored in the plan.
 """
 
@@ -20,6 +21,7 @@ POINT_SPACING = 5.0  # [m] arc length between path points
 PLAN_DIM = 2 * N_POINTS + 1  # flat plan: 10 (x, y) points and the target speed
 DT_TEMPORAL = 0.25  # [s] time between temporal waypoints
 ARC_LENGTHS = tuple(POINT_SPACING * (i + 1) for i in range(N_POINTS))  # [m] 5, ..., 50
+PLAN_SPACES = {"geometric": PLAN_DIM, "temporal": 2 * N_POINTS}  # what a planner generates
 
 
 def split_plan(plan: Tensor) -> tuple[Tensor, Tensor]:
@@ -37,15 +39,16 @@ def join_plan(path: Tensor, speed: Tensor) -> Tensor:
 
 
 class Normalizer:
-    """Per-coordinate z-score of plans: the bridge noise (c_t up to ~0.51) on the data's scale.
+    """Per-coordinate z-score of plans (D numbers each, 21 geometric or 20 temporal): the bridge
+    noise (c_t up to ~0.51) on the data's scale.
 
     A coordinate that barely varies in the data (e.g. x of a straight path) gets its std floored
     at `min_std` (metres or m/s): tiny deviations there must not become large normalised values.
     """
 
     def __init__(self, mean: Tensor, std: Tensor) -> None:
-        if mean.shape != (PLAN_DIM,) or std.shape != (PLAN_DIM,):
-            raise ValueError(f"mean and std must be ({PLAN_DIM},), got {mean.shape}, {std.shape}")
+        if mean.ndim != 1 or mean.shape != std.shape:
+            raise ValueError(f"mean and std must be (D,) alike, got {mean.shape}, {std.shape}")
         if not bool((std > 0).all()):
             raise ValueError("normaliser std must be positive")
         self.mean = mean.float()
@@ -53,25 +56,23 @@ class Normalizer:
 
     @classmethod
     def fit(cls, plans: Tensor, min_std: float = 0.1) -> Normalizer:
-        """Fit on raw plans (N, 21)."""
+        """Fit on raw plans (N, D)."""
         if plans.ndim != 2 or plans.shape[0] < 2:
-            raise ValueError(
-                f"fit needs at least 2 plans of shape (N, {PLAN_DIM}), got {plans.shape}"
-            )
+            raise ValueError(f"fit needs at least 2 plans of shape (N, D), got {plans.shape}")
         plans = plans.double()
         return cls(plans.mean(0), plans.std(0).clamp_min(min_std))
 
     @classmethod
-    def identity(cls) -> Normalizer:
+    def identity(cls, dim: int = PLAN_DIM) -> Normalizer:
         """Mean 0, std 1: for random-weight benchmarks and tests."""
-        return cls(torch.zeros(PLAN_DIM), torch.ones(PLAN_DIM))
+        return cls(torch.zeros(dim), torch.ones(dim))
 
     def normalize(self, plan: Tensor) -> Tensor:
-        """Raw plan (..., 21) -> normalised plan (..., 21)."""
+        """Raw plan (..., D) -> normalised plan (..., D)."""
         return (plan - self.mean.to(plan)) / self.std.to(plan)
 
     def denormalize(self, plan: Tensor) -> Tensor:
-        """Normalised plan (..., 21) -> raw plan (..., 21) in metres and m/s."""
+        """Normalised plan (..., D) -> raw plan (..., D) in metres and m/s."""
         return plan * self.std.to(plan) + self.mean.to(plan)
 
     def state_dict(self) -> dict[str, Tensor]:
@@ -140,3 +141,15 @@ def temporal_to_geometric(waypoints: Tensor) -> tuple[Tensor, Tensor]:
     query = query.expand(*waypoints.shape[:-2], N_POINTS)
     speed = arc[..., -1] / (DT_TEMPORAL * N_POINTS)
     return _interpolate(vertices, arc, query), speed
+
+
+def to_geometric(plan: Tensor, space: str) -> Tensor:
+    """A raw plan of ``space`` (..., PLAN_SPACES[space]) -> the geometric plan (..., 21) that the
+    controller tracks: a temporal plan becomes its path and mean speed (``temporal_to_geometric``).
+    """
+    if space == "geometric":
+        return plan
+    if space != "temporal":
+        raise ValueError(f"plan space must be one of {', '.join(PLAN_SPACES)}, got {space!r}")
+    path, speed = temporal_to_geometric(plan.unflatten(-1, (N_POINTS, 2)))
+    return join_plan(path, speed)

@@ -25,7 +25,7 @@ from envs.metrics import markdown_table
 from envs.rollout import evaluate
 from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
-from rl_bridge.evaluate import CheckpointPlanner, load_actor
+from rl_bridge.evaluate import CheckpointPlanner, check_anchor_rank, load_actor
 from rl_bridge.families import load_families
 from rl_bridge.report import EvalResult, evaluation_report
 
@@ -44,6 +44,12 @@ def main() -> None:
     )
     parser.add_argument("--episodes", type=int, default=200, help="episodes per family")
     parser.add_argument("--seed-offset", type=int, default=0, help="offset into the eval seeds")
+    parser.add_argument(
+        "--anchor-rank",
+        type=int,
+        default=1,
+        help="plan with the classifier's n-th most likely anchor (1: argmax; paper App.: 2, 3, 4)",
+    )
     parser.add_argument("--workers", type=int, default=2, help="worker processes")
     parser.add_argument("--out", help="write the results JSON here")
     parser.add_argument("--video", help="write one GIF per family into this directory")
@@ -58,10 +64,15 @@ def main() -> None:
     if args.episodes < 1 or args.workers < 1 or args.seed_offset < 0:
         raise ConfigError("--episodes and --workers must be >= 1, --seed-offset >= 0")
     if args.checkpoint:
-        load_actor(args.checkpoint)  # fail here, clearly, rather than inside a worker
-        factory = functools.partial(CheckpointPlanner, args.checkpoint)
+        # fail here, clearly, rather than inside a worker
+        check_anchor_rank(load_actor(args.checkpoint), args.anchor_rank, args.checkpoint)
+        factory = functools.partial(CheckpointPlanner, args.checkpoint, args.anchor_rank)
         name = args.checkpoint
+        if args.anchor_rank != 1:
+            name += f" (anchor rank {args.anchor_rank})"
     else:
+        if args.anchor_rank != 1:
+            raise ConfigError("--anchor-rank: a rule-based planner has no anchors")
         factory, name = PLANNERS[args.policy], args.policy
     start = time.monotonic()
     results = evaluate(
@@ -81,6 +92,7 @@ def main() -> None:
         payload = {
             "planner": name,
             "seed_offset": args.seed_offset,
+            "anchor_rank": args.anchor_rank,
             "wall_s": wall,
             "results": results,
         }

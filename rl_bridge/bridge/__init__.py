@@ -1,4 +1,5 @@
-"""Diffusion-bridge maths on plain tensors: VP schedule, bridge marginal, DBIM steps, log-probs.
+"""Diffusion-bridge maths on plain tensors: VP schedules, bridge and diffusion marginals, DBIM
+steps, log-probs.
 
 No networks, environments or torchrl here: the planner and the RL actor bind a denoiser to these
 functions, and the tests bind an oracle.
@@ -11,11 +12,19 @@ from rl_bridge.bridge.sampling import (
     bridge_step,
     transition_log_prob,
 )
-from rl_bridge.bridge.schedule import VPBridgeSchedule
+from rl_bridge.bridge.schedule import (
+    MarginalSchedule,
+    VPBridgeSchedule,
+    VPDiffusionSchedule,
+    VPSchedule,
+)
 
 __all__ = [
     "BridgeChain",
+    "MarginalSchedule",
     "VPBridgeSchedule",
+    "VPDiffusionSchedule",
+    "VPSchedule",
     "bridge_chain",
     "bridge_sample",
     "bridge_step",

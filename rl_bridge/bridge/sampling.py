@@ -12,6 +12,8 @@ A step from t to s < t (DESIGN.md "The bridge", DBIM of Zheng et al. 2025) is
     x_s = (b_s - k b_t) x0_hat + (a_s - k a_t) x_T + k x_t + omega z.
 eta = 0 is the paper's deterministic first-order solver; eta = 1 is the exact posterior
 q(x_s | x_t, x_0 = x0_hat, x_T), which makes every transition a Gaussian with a known log-density.
+On a VPDiffusionSchedule (a_t = 0) the same step is DDIM, and at eta = 1 the DDPM posterior
+q(x_s | x_t, x_0 = x0_hat); x_T then drops out.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from typing import Literal, NamedTuple
 import torch
 from torch import Tensor
 
-from rl_bridge.bridge.schedule import Time, VPBridgeSchedule, _clamp0
+from rl_bridge.bridge.schedule import MarginalSchedule, Time, _clamp0
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -37,7 +39,7 @@ def _ratio_or_zero(num: Time, den: Time) -> Time:
 
 
 def bridge_sample(
-    schedule: VPBridgeSchedule, x0: Tensor, x_T: Tensor, t: float | Tensor, noise: Tensor
+    schedule: MarginalSchedule, x0: Tensor, x_T: Tensor, t: float | Tensor, noise: Tensor
 ) -> Tensor:
     """x_t = a_t x_T + b_t x_0 + c_t noise ~ q(x_t | x_0, x_T): training input (paper Alg. 1)."""
     a, b, c = schedule.coefficients(t)
@@ -45,7 +47,7 @@ def bridge_sample(
 
 
 def bridge_step(
-    schedule: VPBridgeSchedule,
+    schedule: MarginalSchedule,
     x_t: Tensor,
     t: float | Tensor,
     s: float | Tensor,
@@ -92,7 +94,7 @@ class BridgeChain(NamedTuple):
 
 
 def bridge_chain(
-    schedule: VPBridgeSchedule,
+    schedule: MarginalSchedule,
     x0_fn: Callable[[Tensor, float], Tensor],
     x_T: Tensor,
     times: Sequence[float],
@@ -101,7 +103,8 @@ def bridge_chain(
     *,
     generator: torch.Generator | None = None,
 ) -> BridgeChain:
-    """Runs the reverse bridge over `times` (decreasing, from T to 0) from x_T (paper Alg. 3).
+    """Runs the reverse chain over `times` (decreasing, from T to 0) from x_T (paper Alg. 3);
+    on a VPDiffusionSchedule x_T is the chain's start, the noise or noised anchor at t = T.
 
     x0_fn(x_t (B, D), t) -> x0_hat (B, D) is the denoiser with its scene and anchor bound, so this
     loop stays free of networks and the same code serves the planner and the oracle tests.

@@ -1,12 +1,13 @@
 """Denoiser x_theta(x_t, t, x_T, z): predicts the clean plan x_0 from a noisy plan on the bridge.
 
 Shapes:
-    B: batch, D: plan dim (21), P: plan tokens (11: ten path points and the speed),
+    B: batch, D: plan dim (21 geometric, 20 temporal), P: plan tokens, ceil(D / 2) (geometric:
+    ten path points and the speed; temporal: ten waypoints),
     N: scene rows, d: d_model, H: heads, dh = d / H.
     x_t, x_T, output x0_hat: (B, D), normalised; t: float, or (B,) or (B, 1) tensor in [0, T].
     SceneCache.kv: per block a pair (B, H, N, dh); SceneCache.bias: (B, 1, 1, N), 0 or -inf.
 
-Token i < 10 carries path point i of x_t and of the anchor x_T, token 10 their speeds; the
+Token i < 10 carries point i of x_t and of the anchor x_T, token 10 (geometric) their speeds; the
 tokens attend to each other, cross-attend to the scene and are FiLM-modulated by the time.
 """
 
@@ -21,9 +22,7 @@ from torch import Tensor, nn
 from rl_bridge.nets.config import NetConfig
 from rl_bridge.nets.encoder import Scene
 from rl_bridge.nets.layers import Attention, FiLM, KeysValues, TimeEmbedding, feed_forward
-from rl_bridge.trajectory import N_POINTS, PLAN_DIM
-
-N_PLAN_TOKENS = N_POINTS + 1
+from rl_bridge.trajectory import PLAN_DIM
 
 
 class SceneCache(NamedTuple):
@@ -41,8 +40,8 @@ class SceneCache(NamedTuple):
 
 
 def plan_tokens(x: Tensor) -> Tensor:
-    """(B, 21) -> (B, 11, 2): ten (x, y) points, then (v, 0)."""
-    return F.pad(x, (0, 1)).unflatten(-1, (N_PLAN_TOKENS, 2))
+    """(B, D) -> (B, ceil(D / 2), 2): the (x, y) points, then (v, 0) when D is odd (geometric)."""
+    return F.pad(x, (0, x.shape[-1] % 2)).unflatten(-1, (-1, 2))
 
 
 class _DenoiserBlock(nn.Module):
@@ -67,11 +66,12 @@ class _DenoiserBlock(nn.Module):
 class Denoiser(nn.Module):
     """Lean transformer denoiser (DESIGN.md "Performance budget"): d_model 64, one block."""
 
-    def __init__(self, cfg: NetConfig) -> None:
+    def __init__(self, cfg: NetConfig, plan_dim: int = PLAN_DIM) -> None:
         super().__init__()
         d = cfg.d_model
+        self.plan_dim = plan_dim
         self.embed = nn.Linear(4, d)  # (x_t token, x_T token) features
-        self.pos = nn.Parameter(torch.zeros(N_PLAN_TOKENS, d).normal_(std=0.02))
+        self.pos = nn.Parameter(torch.zeros(-(-plan_dim // 2), d).normal_(std=0.02))
         self.time = TimeEmbedding(cfg.time_features, d)
         self.blocks = nn.ModuleList(_DenoiserBlock(cfg) for _ in range(cfg.denoiser_layers))
         self.norm = nn.LayerNorm(d)
@@ -92,4 +92,4 @@ class Denoiser(nn.Module):
         h = self.embed(torch.cat([plan_tokens(x_t), plan_tokens(x_T)], dim=-1)) + self.pos
         for block, kv in zip(self.blocks, cache.kv, strict=True):
             h = block(h, temb, kv, cache.bias)
-        return self.head(self.norm(h)).flatten(-2)[:, :PLAN_DIM]
+        return self.head(self.norm(h)).flatten(-2)[:, : self.plan_dim]

@@ -37,10 +37,10 @@ class AnchorClassifier(nn.Module):
     Anchors are an input, not a parameter, so the same weights serve any anchor set of size K.
     """
 
-    def __init__(self, cfg: NetConfig) -> None:
+    def __init__(self, cfg: NetConfig, plan_dim: int = PLAN_DIM) -> None:
         super().__init__()
         d = cfg.d_model
-        self.embed = nn.Sequential(nn.Linear(PLAN_DIM, d), nn.SiLU(), nn.Linear(d, d))
+        self.embed = nn.Sequential(nn.Linear(plan_dim, d), nn.SiLU(), nn.Linear(d, d))
         self.blocks = nn.ModuleList(_QueryBlock(cfg) for _ in range(cfg.classifier_layers))
         self.norm = nn.LayerNorm(d)
         self.score = nn.Linear(d, 1)

@@ -43,7 +43,7 @@ class RunResult:
     variant: str
     seed: int
     evals: dict[str, dict[str, dict[str, float]]]  # planner -> family -> summary
-    finetune_dir: Path
+    finetune_dir: Path | None  # None: an imitation-only run
     finetune_wall_s: float | None
     finetune_plans: int | None
 
@@ -69,7 +69,7 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
                 info["variant"],
                 int(info["seed"]),
                 evals,
-                Path(info["stages"]["finetune"]["dir"]),
+                Path(info["stages"]["finetune"]["dir"]) if "finetune" in info["stages"] else None,
                 info["stage_wall_s"].get("finetune"),
                 info.get("finetune_plans"),
             )
@@ -219,7 +219,11 @@ def seed_curves(runs: Sequence[RunResult], tag: str) -> dict[str, tuple[np.ndarr
     for variant in dict.fromkeys(r.variant for r in runs):
         series = []
         for r in runs:
-            if r.variant == variant and (r.finetune_dir / "tensorboard").is_dir():
+            if (
+                r.variant == variant
+                and r.finetune_dir
+                and (r.finetune_dir / "tensorboard").is_dir()
+            ):
                 scalars = read_scalars(r.finetune_dir / "tensorboard")
                 if tag in scalars:
                     series.append(dict(zip(*scalars[tag], strict=True)))

@@ -236,19 +236,34 @@ def _failure_types() -> tuple[type[BaseException], ...]:
     return (RuntimeError, RayError)
 
 
+@contextmanager
+def worker_failures() -> Iterator[None]:
+    """A dead collector worker inside the block -> CollectorError with the failure's first line
+    (wrap only collector calls: a RuntimeError of the learner's must not read as a worker's)."""
+    try:
+        yield
+    except _failure_types() as exc:  # "At least one process failed: worker 0 (exit code -9)."
+        reason = str(exc).strip().splitlines()[0].split(". ")[0].rstrip(".")
+        raise CollectorError(f"a collector worker failed ({reason})") from None
+
+
 def batches(collector: BaseCollector) -> Iterator[TensorDictBase]:
-    """The collector's batches; a failed worker -> CollectorError with its first line."""
-    failures = _failure_types()
+    """The collector's batches; a failed worker -> CollectorError."""
     it = iter(collector)
     while True:
-        try:
-            batch = next(it)
-        except StopIteration:
-            return
-        except failures as exc:  # e.g. "At least one process failed: worker 0 (exit code -9)."
-            reason = str(exc).strip().splitlines()[0].split(". ")[0].rstrip(".")
-            raise CollectorError(f"a collector worker failed ({reason})") from None
+        with worker_failures():
+            try:
+                batch = next(it)
+            except StopIteration:
+                return
         yield batch
+
+
+def sync_weights(collector: BaseCollector) -> None:
+    """Send the collectors' actor weights to every worker; a dead one -> CollectorError (under
+    Ray a worker that dies between batches is first seen here)."""
+    with worker_failures():
+        collector.update_policy_weights_()
 
 
 def log_batch(

@@ -33,6 +33,7 @@ from rl_bridge.train.collection import (
     batches,
     log_batch,
     open_collector,
+    sync_weights,
 )
 from rl_bridge.train.common import resolve_device, seed_everything
 from rl_bridge.train.learner import Learner, OptimConfig, log_stats
@@ -154,7 +155,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             for batch in batches(collector):
                 collect_s = time.monotonic() - tick
                 stats = learner.iteration(batch)
-                collector.update_policy_weights_()
+                sync_weights(collector)
                 learn_s = time.monotonic() - tick - collect_s
                 step = counters["frames"]
                 log_batch(logger, batch, step, cfg.env.families)

@@ -69,7 +69,7 @@ class DemoSampler:
     ) -> None:
         dataset = DemoDataset.load(directory)
         dataset.check_layout(obs_shape, 21)
-        self.frames = dataset.frames.select(keys.OBSERVATION, "expert_plan").to(device)
+        self.frames = dataset.frames.select(keys.OBSERVATION, "expert_plan", "temporal").to(device)
         self.batch = batch
 
     def __call__(self) -> TensorDictBase:

@@ -30,11 +30,11 @@ from rl_bridge.checkpoint import (
     restore_rng,
     save_checkpoint,
 )
-from rl_bridge.config import param, save_config, to_dict
+from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset, minibatches
 from rl_bridge.errors import CheckpointError, ConfigError
 from rl_bridge.evaluate import planner_from_state
-from rl_bridge.policy import BridgePlanner, PlannerConfig
+from rl_bridge.policy import BridgePlanner, PlannerConfig, demo_target
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
 
@@ -75,21 +75,24 @@ class PretrainConfig:
 def _build(cfg: PretrainConfig, train: TensorDict) -> BridgePlanner:
     if cfg.init is not None:
         return _warm_start(cfg)
-    normalizer = Normalizer.fit(train["expert_plan"])
+    targets = demo_target(train, cfg.planner.plan_space)
+    normalizer = Normalizer.fit(targets)
     k = cfg.planner.n_anchors
     if train.batch_size[0] < k:
         raise ConfigError(
             f"config key 'planner.n_anchors': {k} anchors need at least as many training "
             f"frames, the dataset has {train.batch_size[0]}"
         )
-    anchors = fit_anchors(normalizer.normalize(train["expert_plan"]), k, cfg.seed)
+    anchors = fit_anchors(normalizer.normalize(targets), k, cfg.seed)
     return BridgePlanner(cfg.planner, anchors, normalizer)
 
 
 def _warm_start(cfg: PretrainConfig) -> BridgePlanner:
     """The planner of ``cfg.init``; anchors and normalisation stay those it was trained with."""
     ckpt = load_checkpoint(cfg.init, kind=CHECKPOINT_KIND)
-    if ckpt.config.get("planner") != to_dict(cfg.planner):
+    saved = ckpt.config.get("planner")
+    # through from_dict, so a checkpoint saved before a planner option existed reads as its default
+    if saved is None or to_dict(from_dict(PlannerConfig, saved)) != to_dict(cfg.planner):
         raise ConfigError(
             f"config key 'planner' differs from the planner of init={cfg.init}; a warm start "
             "keeps the checkpoint's planner config (anchors, plan layout, network sizes)"
@@ -107,8 +110,8 @@ def validate(planner: BridgePlanner, frames: TensorDict, batch: int) -> dict[str
     for start in range(0, n, batch):
         part = frames[start : start + batch]
         obs, expert = part["observation"], part["expert_plan"]
-        losses = planner.il_loss(obs, expert, generator=gen)
-        target = nearest_anchor(planner.normalize(expert), planner.anchors)
+        losses = planner.il_loss(obs, planner.target(part), generator=gen)
+        target = nearest_anchor(planner.normalize(planner.target(part)), planner.anchors)
         logits = planner.anchor_logits(planner.encode(obs))
         top3 = logits.topk(min(3, logits.shape[-1]), dim=-1).indices
         plan = planner.plan(obs)
@@ -152,6 +155,7 @@ def _checkpoint(
 def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     """Run (or resume) pretraining; returns the path of the best checkpoint."""
     torch.set_num_threads(cfg.threads)
+    cfg.planner.check()
     run = Path(cfg.out)
     last_path, best_path = run / "checkpoints" / "last.pt", run / "checkpoints" / "best.pt"
     if not resume and last_path.exists():
@@ -199,7 +203,7 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
             for i, batch in enumerate(
                 minibatches(train, cfg.optim.batch_size, torch.default_generator)
             ):
-                losses = planner.il_loss(batch["observation"], batch["expert_plan"])
+                losses = planner.il_loss(batch["observation"], planner.target(batch))
                 loss = losses["loss"]
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()

@@ -1,0 +1,38 @@
+# The paper's ablations in closed loop (README "Ablations"; paper Tab. 3 and App. D): the
+# default pipeline with one planner choice changed per variant, 3 seeds, every planner evaluated
+# on 200 episodes per family.
+# - plan space: geometric path + target speed (default) vs temporal waypoints (10 every 0.25 s);
+# - generator: the diffusion bridge from the anchor (default) vs full diffusion from N(0, I) and
+#   DiffusionDrive's truncated diffusion from the noised anchor, both on the VP schedule of Song
+#   et al. (beta 0.1 -> 20, so that t = 1 is N(0, I)), truncated at t = 0.05 (50 of 1000 steps);
+# - K anchors: 20, 60 (default), 120;
+# - the default planner driven with the classifier's 2nd, 3rd and 4th most likely anchor.
+# Only `bridge` and `full-geometric` are fine-tuned (the DPPO-style comparison: PPO on a plain
+# diffusion policy at the default budget); the rest stop after imitation.
+# The stages live with the baselines sweep's, so its bridge-il1 runs (collection, imitation and
+# fine-tuning per seed) serve `bridge` here, and each seed's demonstrations serve every variant.
+# Cost on 2 cores, beyond what the baselines sweep ran: 7 imitation variants x 3 seeds of about
+# 11 min, 3 fine-tunings of about 20-25 min, 33 evaluations of 3-4 min: about 7 h, resumable.
+out: runs/sweeps/ablations
+stages: runs/sweeps/baselines/stages
+pipeline: null  # the defaults
+variants:
+  bridge: []
+  bridge-anchor2: [eval.anchor_rank=2]
+  bridge-anchor3: [eval.anchor_rank=3]
+  bridge-anchor4: [eval.anchor_rank=4]
+  bridge-temporal: [pretrain.planner.plan_space=temporal]
+  full-geometric: [pretrain.planner.generator=full, pretrain.planner.beta_d=19.9]
+  full-temporal: [pretrain.planner.generator=full, pretrain.planner.beta_d=19.9,
+                  pretrain.planner.plan_space=temporal]
+  truncated-geometric: [pretrain.planner.generator=truncated, pretrain.planner.beta_d=19.9]
+  truncated-temporal: [pretrain.planner.generator=truncated, pretrain.planner.beta_d=19.9,
+                       pretrain.planner.plan_space=temporal]
+  anchors20: [pretrain.planner.n_anchors=20]
+  anchors120: [pretrain.planner.n_anchors=120]
+imitation_only: [bridge-anchor2, bridge-anchor3, bridge-anchor4, bridge-temporal, full-temporal,
+                 truncated-geometric, truncated-temporal, anchors20, anchors120]
+seeds: [0, 1, 2]
+eval:
+  episodes: 200
+  families: [clear, parked, oncoming, oncoming-hard]
