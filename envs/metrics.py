@@ -14,10 +14,14 @@ Per episode (``EpisodeMetrics``, built from the last ``info`` of an episode):
 - min_ttc [s]: smallest time-to-collision with a vehicle ahead that overlaps the ego laterally and
   closes on it, capped at TTC_CAP (TTC_CAP when it never happens).
 - collided / offroad / timeout flags, plans_sanitized (plans PlanEnv had to repair).
+- collision_kind (``classify_collision``): rear_end (the ego hits a vehicle ahead of it in its
+  own lane), head_on (the ego, over the centre line, hits an oncoming vehicle) or other
+  (anything else: cutting in on a lead it has not yet passed, a side swipe); "" without one.
 
-Aggregated per family (``aggregate``): rates and means in percent (success_rate, collision_rate,
-offroad_rate, timeout_rate, route_completion, driving_score, efficiency, comfort), means of
-oncoming_time and min_ttc in seconds, and the episode count.
+Aggregated per family (``aggregate``): rates and means in percent (success_rate, collision_rate
+and its kinds rear_end_rate, head_on_rate, other_collision_rate, offroad_rate, timeout_rate,
+route_completion, driving_score, efficiency, comfort), means of oncoming_time and min_ttc in
+seconds, and the episode count.
 """
 
 from __future__ import annotations
@@ -40,11 +44,18 @@ COMFORT_BOUNDS = {
     "yaw_rate": 0.95,  # [rad/s]
     "lat_accel": 4.89,  # [m/s^2]
 }
+COLLISION_KINDS = ("rear_end", "head_on", "other")  # info["collision_kind"]: 0 none, else i + 1
+KIND_RATE_KEYS = {
+    "rear_end": "rear_end_rate",
+    "head_on": "head_on_rate",
+    "other": "other_collision_rate",
+}
 SUMMARY_KEYS = (
     "success_rate",
     "driving_score",
     "route_completion",
     "collision_rate",
+    *KIND_RATE_KEYS.values(),
     "offroad_rate",
     "timeout_rate",
     "efficiency",
@@ -78,6 +89,20 @@ def is_comfortable(accel: float, jerk: float, yaw_rate: float, speed: float) -> 
         and abs(yaw_rate) <= b["yaw_rate"]
         and abs(speed * yaw_rate) <= b["lat_accel"]
     )
+
+
+def classify_collision(ego_x: float, ego_in_own_lane: bool, other_x: float, oncoming: bool) -> str:
+    """The kind of a collision of the ego [x in m, along the road] with another vehicle.
+
+    head_on: the other is oncoming traffic (which keeps its lane, so the ego was over the line);
+    rear_end: a same-direction vehicle ahead of the ego's centre while the ego's centre is in its
+    own lane; other: the rest (e.g. cutting back in on a lead not yet passed).
+    """
+    if oncoming:
+        return "head_on"
+    if ego_in_own_lane and other_x > ego_x:
+        return "rear_end"
+    return "other"
 
 
 class EpisodeAccumulator:
@@ -153,6 +178,7 @@ class EpisodeMetrics:
     min_ttc: float
     duration: float
     plans_sanitized: int
+    collision_kind: str = ""  # "" or one of COLLISION_KINDS
 
     @classmethod
     def from_info(cls, info: Mapping[str, object], family: str, seed: int) -> EpisodeMetrics:
@@ -172,7 +198,12 @@ class EpisodeMetrics:
             min_ttc=float(info["min_ttc"]),
             duration=float(info["elapsed"]),
             plans_sanitized=int(info.get("plans_nonfinite", 0)) + int(info.get("plans_clipped", 0)),
+            collision_kind=_kind_name(int(info.get("collision_kind", 0))),
         )
+
+
+def _kind_name(code: int) -> str:
+    return COLLISION_KINDS[code - 1] if code else ""
 
 
 def aggregate(episodes: Sequence[EpisodeMetrics]) -> dict[str, float]:
@@ -189,6 +220,10 @@ def aggregate(episodes: Sequence[EpisodeMetrics]) -> dict[str, float]:
         "driving_score": mean("driving_score"),
         "route_completion": mean("route_completion"),
         "collision_rate": 100.0 * mean("collided"),
+        **{
+            key: 100.0 * float(np.mean([e.collision_kind == kind for e in episodes]))
+            for kind, key in KIND_RATE_KEYS.items()
+        },
         "offroad_rate": 100.0 * mean("offroad"),
         "timeout_rate": 100.0 * mean("timeout"),
         "efficiency": mean("efficiency"),
@@ -199,18 +234,18 @@ def aggregate(episodes: Sequence[EpisodeMetrics]) -> dict[str, float]:
     }
 
 
+def _cell(summary: Mapping[str, float], key: str) -> str:
+    if key not in summary:  # a results file written before the key existed
+        return "-"
+    return str(int(summary[key])) if key == "episodes" else f"{float(summary[key]):.1f}"
+
+
 def markdown_table(results: Mapping[str, Mapping[str, float]]) -> str:
     """A Markdown table, one row per family, columns ``SUMMARY_KEYS``."""
     header = "| family | " + " | ".join(SUMMARY_KEYS) + " |"
     rule = "|---" * (len(SUMMARY_KEYS) + 1) + "|"
     rows = [
-        "| "
-        + family
-        + " | "
-        + " | ".join(
-            str(int(r[k])) if k == "episodes" else f"{float(r[k]):.1f}" for k in SUMMARY_KEYS
-        )
-        + " |"
+        f"| {family} | " + " | ".join(_cell(r, k) for k in SUMMARY_KEYS) + " |"
         for family, r in results.items()
     ]
     return "\n".join([header, rule, *rows])

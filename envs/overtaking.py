@@ -17,7 +17,8 @@ blind overtake into an oncoming gap that is too short ends in a head-on collisio
 highway-env's ``IDMVehicle`` on its lane, braking for whatever is ahead in it (the ego included).
 Their collisions are only checked against the ego.
 
-Info keys added per control step: success, collided, offroad, timeout, route_completion [%],
+Info keys added per control step: success, collided, collision_kind (0 none, else 1 + its index
+in ``metrics.COLLISION_KINDS``), offroad, timeout, route_completion [%],
 driving_score [%], efficiency [%], comfort [%], oncoming_time [s], min_ttc [s], elapsed [s],
 in_oncoming_lane, family_id (index in ``FAMILIES``, -1 for a family given by path).
 """
@@ -34,7 +35,13 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
-from envs.metrics import EpisodeAccumulator, driving_score, time_to_collision
+from envs.metrics import (
+    COLLISION_KINDS,
+    EpisodeAccumulator,
+    classify_collision,
+    driving_score,
+    time_to_collision,
+)
 from envs.observation import TokenObservation
 from envs.scenario import (
     CENTRE_LINE_Y,
@@ -110,6 +117,7 @@ class OvertakingEnv(AbstractEnv):
         name = self.scenario.name
         self.family_id = FAMILIES.index(name) if name in FAMILIES else -1
         self._others: list[Vehicle] = []
+        self._n_leads = 0
         super().__init__(config, render_mode)
 
     @classmethod
@@ -166,6 +174,7 @@ class OvertakingEnv(AbstractEnv):
         self._prev_heading = float(ego.heading)
         self._prev_accel = 0.0
         self._collided = self._offroad = self._reached = False
+        self._collision_kind = 0
         self._in_oncoming = bool(ego.position[1] < CENTRE_LINE_Y)
         self._stats = EpisodeAccumulator(self.scenario.speed_limit)
         self._terms = dict.fromkeys(
@@ -234,6 +243,7 @@ class OvertakingEnv(AbstractEnv):
             )
             lead.color = VehicleGraphics.BLUE
             self._others.append(lead)
+        self._n_leads = len(self._others)  # the leads, then the oncoming vehicles
 
         count = int(rng.integers(cfg.oncoming_count[0], cfg.oncoming_count[1] + 1))
         # Nearest first and fastest first, so no oncoming vehicle catches up with the one ahead.
@@ -284,6 +294,8 @@ class OvertakingEnv(AbstractEnv):
         self._in_oncoming = y < CENTRE_LINE_Y
         new_collision = bool(ego.crashed) and not self._collided
         self._collided = self._collided or bool(ego.crashed)
+        if new_collision:
+            self._collision_kind = 1 + COLLISION_KINDS.index(self._classify_collision())
         new_offroad = not (ROAD_Y_MIN <= y <= ROAD_Y_MAX) and not self._offroad
         self._offroad = self._offroad or new_offroad
         completed = x >= self.goal_x and not self._reached
@@ -300,6 +312,20 @@ class OvertakingEnv(AbstractEnv):
             "jerk": (jerk / JERK_SCALE) ** 2 * dt,
             "completion": float(completed and not (self._collided or self._offroad)),
         }
+
+    def _classify_collision(self) -> str:
+        """The kind of the ego's collision, with the nearest vehicle it crashed into."""
+        ego = self.vehicle
+        hit = [v for v in self._others if v.crashed]
+        if not hit:
+            return "other"
+        other = min(hit, key=lambda v: float(np.linalg.norm(v.position - ego.position)))
+        return classify_collision(
+            float(ego.position[0]),
+            bool(ego.position[1] >= CENTRE_LINE_Y),
+            float(other.position[0]),
+            other in self._others[self._n_leads :],
+        )
 
     def _rewards(self, action: np.ndarray | None) -> dict[str, float]:
         """Named reward terms of the last control step (definitions: ``RewardConfig``)."""
@@ -323,6 +349,7 @@ class OvertakingEnv(AbstractEnv):
         info.update(
             success=success,
             collided=self._collided,
+            collision_kind=self._collision_kind,
             offroad=self._offroad,
             timeout=self._is_truncated() and not ended,
             route_completion=rc,

@@ -47,6 +47,7 @@ REWARD_TERMS = ("progress", "collision", "offroad", "oncoming_lane", "jerk", "co
 INFO_SPEC_KEYS: dict[str, torch.dtype] = {
     "success": torch.bool,
     "collided": torch.bool,
+    "collision_kind": torch.int64,
     "offroad": torch.bool,
     "timeout": torch.bool,
     "in_oncoming_lane": torch.bool,

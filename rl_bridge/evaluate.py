@@ -69,6 +69,26 @@ def load_actor(path: str | Path) -> BridgeActor | GaussianPolicy:
     return actor_from_checkpoint(load_checkpoint(path), path)
 
 
+def describe_anchors(actor: BridgeActor | GaussianPolicy, path: str | Path) -> str:
+    """The anchors of a checkpoint's planner as driven (raw geometric plans): how many, the
+    range of their target speeds, and each one's speed and lateral offset at 50 m."""
+    planner = getattr(actor, "planner", None)
+    if planner is None or not planner.uses_anchors:
+        raise ConfigError(f"--anchors: checkpoint {path} plans without anchors")
+    with torch.no_grad():
+        plans = planner.to_plan(planner.anchors)
+    speeds, lateral = plans[:, -1], plans[:, -2]
+    order = speeds.argsort()
+    lines = [
+        f"{len(plans)} anchors of {path}: target speed {float(speeds.min()):.1f} .. "
+        f"{float(speeds.max()):.1f} m/s (median {float(speeds.median()):.1f})",
+        "| anchor | target speed [m/s] | lateral offset at 50 m [m] |",
+        "|---|---|---|",
+        *(f"| {int(i)} | {float(speeds[i]):.1f} | {float(lateral[i]):+.1f} |" for i in order),
+    ]
+    return "\n".join(lines)
+
+
 def check_anchor_rank(actor: BridgeActor | GaussianPolicy, rank: int, path: str | Path) -> None:
     """Refuse an anchor rank the checkpoint's planner cannot plan with, naming both."""
     if rank == 1:

@@ -3,6 +3,7 @@
     python scripts/evaluate.py --policy expert --scenarios clear,oncoming --episodes 200 \\
         --out runs/eval/expert.json
     python scripts/evaluate.py --checkpoint runs/pretrain/checkpoints/best.pt --video runs/gifs
+    python scripts/evaluate.py --checkpoint runs/pretrain/checkpoints/best.pt --anchors
 
 With --out FILE.json a report is written to FILE_report/ next to the JSON: report.md with the
 table, success and learning-curve PNGs, and a GIF of the planner (beside the pretrained one it was
@@ -25,7 +26,12 @@ from envs.metrics import markdown_table
 from envs.rollout import evaluate
 from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
-from rl_bridge.evaluate import CheckpointPlanner, check_anchor_rank, load_actor
+from rl_bridge.evaluate import (
+    CheckpointPlanner,
+    check_anchor_rank,
+    describe_anchors,
+    load_actor,
+)
 from rl_bridge.families import load_families
 from rl_bridge.report import EvalResult, evaluation_report
 
@@ -41,6 +47,11 @@ def main() -> None:
         "--scenarios",
         default=",".join(FAMILIES),
         help=f"comma list of families ({', '.join(FAMILIES)}) or scenario YAML paths",
+    )
+    parser.add_argument(
+        "--anchors",
+        action="store_true",
+        help="print the checkpoint's anchors (target speed range, each one's speed and offset)",
     )
     parser.add_argument("--episodes", type=int, default=200, help="episodes per family")
     parser.add_argument("--seed-offset", type=int, default=0, help="offset into the eval seeds")
@@ -59,6 +70,11 @@ def main() -> None:
     )
     report.add_argument("--no-report", action="store_true", help="write no report")
     args = parser.parse_args()
+    if args.anchors:
+        if not args.checkpoint:
+            raise ConfigError("--anchors needs --checkpoint")
+        print(describe_anchors(load_actor(args.checkpoint), args.checkpoint))
+        return
     families = [f for f in args.scenarios.split(",") if f]
     names = [s.name for s in load_families(families, "--scenarios")]
     if args.episodes < 1 or args.workers < 1 or args.seed_offset < 0:

@@ -19,7 +19,7 @@ from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import load_config
 from rl_bridge.data import write_dataset
 from rl_bridge.errors import ConfigError
-from rl_bridge.evaluate import CheckpointPlanner, load_actor
+from rl_bridge.evaluate import CheckpointPlanner, describe_anchors, load_actor
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.sweep import SweepConfig, plan_sweep
 from rl_bridge.train.finetune import FinetuneConfig, finetune
@@ -207,3 +207,17 @@ def test_a_variant_fine_tunes_with_ppo_and_its_imitation_term(demos, tmp_path, s
     assert any(moved)
     plans = CheckpointPlanner(out / "checkpoints" / "best.pt").plan_batch(random_obs(2).numpy())
     assert plans.shape == (2, 21)
+
+
+def test_anchors_are_listed_with_their_speeds(demos, tmp_path):
+    best = _pretrain(demos, tmp_path / "bridge")
+    planner = load_actor(best).planner
+    text = describe_anchors(load_actor(best), best)
+    rows = [line for line in text.splitlines()[3:] if line.startswith("| ")]
+    assert len(rows) == planner.cfg.n_anchors
+    speeds = [float(row.split("|")[2]) for row in rows]
+    assert speeds == sorted(speeds)
+    assert f"{min(speeds):.1f} .. {max(speeds):.1f} m/s" in text.splitlines()[0]
+    full = _pretrain(demos, tmp_path / "full", *_variant("geometric", "full"))
+    with pytest.raises(ConfigError, match="without anchors"):
+        describe_anchors(load_actor(full), full)

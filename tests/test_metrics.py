@@ -1,20 +1,27 @@
-"""Metric definitions on hand-made episodes."""
+"""Metric definitions on hand-made episodes, and collision kinds in closed loop."""
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 
+from envs.baselines import eager_planner
 from envs.metrics import (
+    KIND_RATE_KEYS,
     ONCOMING_TIME_LIMIT,
+    SUMMARY_KEYS,
     TTC_CAP,
     EpisodeAccumulator,
     EpisodeMetrics,
     aggregate,
+    classify_collision,
     driving_score,
     markdown_table,
     time_to_collision,
 )
+from envs.rollout import evaluate
+from envs.wrappers import fallback_plan
 
 
 def _info(**overrides):
@@ -102,3 +109,32 @@ def test_time_to_collision():
     )
     assert time_to_collision(ego, others, 5.0, 2.0) == pytest.approx(3.0)
     assert time_to_collision(ego, others[1:], 5.0, 2.0) == TTC_CAP
+
+
+def _straight_ahead() -> Callable:
+    """A planner that never steers or brakes: it drives into whatever is ahead in its lane."""
+    return lambda obs, env: fallback_plan(25.0)
+
+
+def test_collisions_are_told_apart_by_kind():
+    """Driving blind into the oncoming lane is head-on; never braking behind a lead, rear-end."""
+    eager = evaluate(eager_planner, ["oncoming"], episodes=4, workers=1)["oncoming"]
+    assert eager["collision_rate"] == eager["head_on_rate"] == 100.0
+    blind = evaluate(_straight_ahead, ["parked"], episodes=3, workers=1)["parked"]
+    assert blind["collision_rate"] == blind["rear_end_rate"] == 100.0
+    for summary in (eager, blind):
+        kinds = sum(summary[k] for k in KIND_RATE_KEYS.values())
+        assert kinds == summary["collision_rate"]
+
+
+def test_classify_collision():
+    assert classify_collision(100.0, True, 110.0, oncoming=True) == "head_on"
+    assert classify_collision(100.0, True, 106.0, oncoming=False) == "rear_end"
+    # cutting back in on a lead that is still beside or behind the ego's centre
+    assert classify_collision(100.0, True, 98.0, oncoming=False) == "other"
+    assert classify_collision(100.0, False, 103.0, oncoming=False) == "other"
+
+
+def test_results_without_kind_rates_still_print():
+    old = {"clear": {k: 1.0 for k in SUMMARY_KEYS if k not in KIND_RATE_KEYS.values()}}
+    assert "| clear | 1.0 | 1.0 | 1.0 | 1.0 | - | - | - |" in markdown_table(old)

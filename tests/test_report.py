@@ -45,6 +45,9 @@ def _summary(success: float) -> dict[str, float]:
         "driving_score": 80.0,
         "route_completion": 90.0,
         "collision_rate": 100.0 - success,
+        "rear_end_rate": 0.0,
+        "head_on_rate": 100.0 - success,
+        "other_collision_rate": 0.0,
         "offroad_rate": 0.0,
         "timeout_rate": 0.0,
         "efficiency": 70.0,
@@ -212,8 +215,10 @@ def test_report_from_results_and_event_files(tmp_path):
     text = report.read_text()
     rows = [line for line in text.splitlines() if line.startswith("| oncoming |")]
     assert rows == [
-        "| oncoming | eager (rule-based) | 100.0 | 80.0 | 0.0 | 70.0 | 95.0 | 4 |",
-        "| oncoming | checkpoint finetune/best | 75.0 | 80.0 | 25.0 | 70.0 | 95.0 | 4 |",
+        "| oncoming | eager (rule-based) | 100.0 | 80.0 | 0.0 | 0.0 | 0.0 | 0.0 | 70.0 | 95.0 "
+        "| 4 |",
+        "| oncoming | checkpoint finetune/best | 75.0 | 80.0 | 25.0 | 0.0 | 25.0 | 0.0 | 70.0 "
+        "| 95.0 | 4 |",
     ]
     assert "No TensorBoard scalars in" in text
     assert f"](episode_oncoming_{SEED}.gif)" in text, "the missing checkpoint left out of the GIF"

@@ -22,6 +22,9 @@ TABLE_COLUMNS = (  # (summary key of envs.metrics.aggregate, column header)
     ("success_rate", "success [%]"),
     ("driving_score", "driving score"),
     ("collision_rate", "collision [%]"),
+    ("rear_end_rate", "rear-end [%]"),
+    ("head_on_rate", "head-on [%]"),
+    ("other_collision_rate", "other collision [%]"),
     ("efficiency", "efficiency [%]"),
     ("comfort", "comfort [%]"),
 )
@@ -122,7 +125,10 @@ def results_table(evals: Sequence[EvalResult], labels: Mapping[str, str]) -> str
         for e in evals:
             if family in e.results:
                 r = e.results[family]
-                cells = " | ".join(f"{float(r[k]):.1f}" for k, _ in TABLE_COLUMNS)
+                # "-": a results file from before a column's key existed
+                cells = " | ".join(
+                    f"{float(r[k]):.1f}" if k in r else "-" for k, _ in TABLE_COLUMNS
+                )
                 rows.append(f"| {family} | {labels[e.planner]} | {cells} | {int(r['episodes'])} |")
     return "\n".join([header, rule, *rows])
 
