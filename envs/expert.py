@@ -8,8 +8,10 @@ replans at every plan step:
   if a constant-acceleration prediction of the whole manoeuvre (pass the lead column, cut back in
   ``return_gap`` ahead of its last vehicle, finish the lane change) leaves every oncoming vehicle
   ``distance_margin`` away ``time_margin`` after its end. Leads closer together than
-  ``column_gap`` are passed in one go. Oncoming traffic drives at constant speed, so the
-  prediction is close to exact; if it still turns unsafe before the ego is alongside the first
+  ``column_gap`` are passed in one go. An overtake never starts closer than ``pull_out_gap``
+  to the lead (the lane change would clip its rear): stopped that close behind a standing
+  column, the expert waits until it moves off. Oncoming traffic drives at constant speed, so
+  the prediction is close to exact; if it still turns unsafe before the ego is alongside the first
   lead, the expert aborts and returns behind it;
 - return: once the column is passed, back to the ego lane.
 Plans go through the same ``PlanTracker`` as every learned policy. ``plan_with_temporal`` also
@@ -61,6 +63,9 @@ class ExpertConfig:
     idm_brake: float = field(default=3.0, metadata=_help("[m/s^2] IDM comfortable braking"))
     idm_headway: float = field(default=1.2, metadata=_help("[s] IDM time headway"))
     idm_min_gap: float = field(default=6.0, metadata=_help("[m] IDM jam distance"))
+    pull_out_gap: float = field(
+        default=8.0, metadata=_help("[m] start an overtake only with this bumper gap to the lead")
+    )
 
 
 def _base_env(env: gym.Env) -> OvertakingEnv:
@@ -151,7 +156,8 @@ class Expert:
         closing = max(speed - first[2], 0.1)
         near = gap < cfg.trigger_gap or gap / closing < cfg.trigger_time
         in_lane = pos[1] > CENTRE_LINE_Y - 1.0  # start from (about) the ego lane
-        self._overtaking = slower and near and safe and in_lane
+        room = gap >= cfg.pull_out_gap  # closer, the lane change would clip the lead's rear
+        self._overtaking = slower and near and safe and in_lane and room
 
     def _manoeuvre_safe(
         self,

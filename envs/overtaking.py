@@ -25,6 +25,8 @@ in_oncoming_lane, family_id (index in ``FAMILIES``, -1 for a family given by pat
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.action import action_factory
@@ -62,13 +64,42 @@ JERK_SCALE = 8.37  # [m/s^3] reward normalisation, the comfort bound
 VEHICLE_WIDTH = 2.0  # [m] highway-env's Vehicle.WIDTH
 
 
-class ScriptedVehicle(Vehicle):
-    """A vehicle at constant speed and heading: no decisions, no lane lookup per step."""
+@dataclass(frozen=True)
+class StopProfile:
+    """A cruise at ``speed`` that brakes to a standstill at ``at`` [s], stands ``duration`` [s]
+    and moves off again: speed(t) [m/s], piecewise linear in t (decel, accel [m/s^2])."""
 
-    def __init__(self, road: Road, position: np.ndarray, heading: float, speed: float) -> None:
+    speed: float
+    at: float
+    duration: float
+    decel: float
+    accel: float
+
+    def __call__(self, t: float) -> float:
+        stopped = self.at + self.speed / self.decel
+        moving = stopped + self.duration
+        if t < stopped:
+            return max(self.speed - self.decel * max(t - self.at, 0.0), 0.0)
+        return min(self.accel * max(t - moving, 0.0), self.speed)
+
+
+class ScriptedVehicle(Vehicle):
+    """A vehicle along its heading at constant speed, or at the speed of a ``StopProfile``: no
+    decisions, no lane lookup per step."""
+
+    def __init__(
+        self,
+        road: Road,
+        position: np.ndarray,
+        heading: float,
+        speed: float,
+        profile: StopProfile | None = None,
+    ) -> None:
         super().__init__(road, position, heading, speed)
         self.check_collisions = False  # only pairs with the ego are checked
-        self._velocity = speed * np.array([np.cos(heading), np.sin(heading)])  # [m/s]
+        self._direction = np.array([np.cos(heading), np.sin(heading)])
+        self._velocity = speed * self._direction  # [m/s]
+        self._profile, self._time = profile, 0.0
 
     @property
     def velocity(self) -> np.ndarray:
@@ -78,7 +109,13 @@ class ScriptedVehicle(Vehicle):
         """Scripted: ignores actions."""
 
     def step(self, dt: float) -> None:
-        self.position = self.position + self._velocity * dt
+        if self._profile is not None:  # the mean speed over the step: exact for linear ramps
+            v0, v1 = self.speed, self._profile(self._time + dt)
+            self.position = self.position + 0.5 * (v0 + v1) * dt * self._direction
+            self._time += dt
+            self.speed, self._velocity = v1, v1 * self._direction
+        else:
+            self.position = self.position + self._velocity * dt
         self.impact = None
 
 
@@ -235,16 +272,13 @@ class OvertakingEnv(AbstractEnv):
         self._others = []
         lead_speed = rng.uniform(*cfg.lead_speed)
         x = EGO_START_X + rng.uniform(*cfg.lead_gap)
+        lead_xs = []
         for i in range(rng.integers(cfg.lead_count[0], cfg.lead_count[1] + 1)):
             if i:
                 x += rng.uniform(*cfg.lead_spacing)
-            lead = _traffic_vehicle(
-                cfg.traffic.leads, self.road, np.array([x, EGO_LANE_Y]), 0.0, lead_speed
-            )
-            lead.color = VehicleGraphics.BLUE
-            self._others.append(lead)
-        self._n_leads = len(self._others)  # the leads, then the oncoming vehicles
+            lead_xs.append(x)
 
+        oncoming: list[Vehicle] = []
         count = int(rng.integers(cfg.oncoming_count[0], cfg.oncoming_count[1] + 1))
         # Nearest first and fastest first, so no oncoming vehicle catches up with the one ahead.
         speeds = np.sort(rng.uniform(*cfg.oncoming_speed, size=count))[::-1]
@@ -255,10 +289,33 @@ class OvertakingEnv(AbstractEnv):
             xs = first + np.concatenate([[0.0], np.cumsum(gaps)])
             for x_j, v_j in zip(xs, speeds, strict=True):
                 position = np.array([x_j, ONCOMING_LANE_Y])
-                self._others.append(
+                oncoming.append(
                     _traffic_vehicle(cfg.traffic.oncoming, self.road, position, np.pi, v_j)
                 )
+        # drawn after the scene, so a family without stops draws what it always drew
+        profile = self._stop_profile(rng, lead_speed) if cfg.lead_stop else None
+        for x in lead_xs:
+            position = np.array([x, EGO_LANE_Y])
+            if profile is None:
+                lead = _traffic_vehicle(cfg.traffic.leads, self.road, position, 0.0, lead_speed)
+            else:
+                lead = ScriptedVehicle(self.road, position, 0.0, lead_speed, profile)
+            lead.color = VehicleGraphics.BLUE
+            self._others.append(lead)
+        self._n_leads = len(self._others)  # the leads, then the oncoming vehicles
+        self._others.extend(oncoming)
         self.road.vehicles.extend(self._others)
+
+    def _stop_profile(self, rng: np.random.Generator, speed: float) -> StopProfile:
+        """The column's stop (every lead brakes at once, so the column keeps its spacing)."""
+        cfg = self.scenario
+        return StopProfile(
+            speed,
+            float(rng.uniform(*cfg.lead_stop_at)),
+            float(rng.uniform(*cfg.lead_stop_duration)),
+            cfg.lead_stop_decel,
+            cfg.lead_start_accel,
+        )
 
     # --- per control step ----------------------------------------------------------------------
 

@@ -139,6 +139,25 @@ class ScenarioConfig:
     oncoming_gap: tuple[float, float] = field(
         default=(30.0, 150.0), metadata=_help("[m] centre to centre between oncoming vehicles")
     )
+    lead_stop: bool = field(
+        default=False,
+        metadata=_help(
+            "the lead column brakes to a standstill once, stands, and moves off again "
+            "(scripted leads; every lead at once, so the column keeps its spacing)"
+        ),
+    )
+    lead_stop_at: tuple[float, float] = field(
+        default=(5.0, 20.0), metadata=_help("[s] lead_stop: when the column starts braking")
+    )
+    lead_stop_duration: tuple[float, float] = field(
+        default=(2.0, 8.0), metadata=_help("[s] lead_stop: how long it stands")
+    )
+    lead_stop_decel: float = field(
+        default=3.0, metadata=_help("[m/s^2] lead_stop: its braking to the standstill")
+    )
+    lead_start_accel: float = field(
+        default=1.5, metadata=_help("[m/s^2] lead_stop: its acceleration back to lead_speed")
+    )
     traffic: TrafficConfig = field(
         default_factory=TrafficConfig, metadata=_help("driver models of leads and oncoming")
     )
@@ -187,6 +206,14 @@ def validate(cfg: ScenarioConfig) -> None:
         raise ScenarioError(
             "field 'traffic.leads': idm leads need lead_speed low > 0 (parked leads are scripted)"
         )
+    if cfg.lead_stop:
+        if cfg.traffic.leads != "scripted":
+            raise ScenarioError("field 'lead_stop': a stopping column is scripted (traffic.leads)")
+        if cfg.lead_speed[0] <= 0:
+            raise ScenarioError("field 'lead_stop': needs a moving column, lead_speed low > 0")
+        for name in ("lead_stop_decel", "lead_start_accel"):
+            if not getattr(cfg, name) > 0:
+                raise ScenarioError(f"field '{name}': must be positive, got {getattr(cfg, name)}")
     if cfg.lead_count[0] < 1:
         raise ScenarioError("field 'lead_count': low must be >= 1, every family has a lead")
     if cfg.lead_spacing[0] < 2 * VEHICLE_LENGTH:

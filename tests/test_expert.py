@@ -5,6 +5,7 @@ import pytest
 
 from envs.baselines import eager_planner, keep_planner
 from envs.expert import Expert
+from envs.overtaking import StopProfile
 from envs.plan import N_TEMPORAL, TEMPORAL_DT
 from envs.rollout import run_episode
 from envs.scenario import FAMILIES
@@ -40,3 +41,35 @@ def test_temporal_waypoints_follow_the_plan():
     speed = env.unwrapped.vehicle.speed
     assert np.all(travelled > 0.0)
     assert travelled[0] == pytest.approx(speed * TEMPORAL_DT, rel=0.2)
+
+
+def test_a_stopping_column_brakes_stands_and_moves_off():
+    profile = StopProfile(speed=8.0, at=3.0, duration=4.0, decel=2.0, accel=1.0)
+    assert [profile(t) for t in (0.0, 3.0, 5.0, 7.0, 9.0, 11.0, 13.0, 30.0)] == [
+        8.0, 8.0, 4.0, 0.0, 0.0, 0.0, 2.0, 8.0]  # fmt: skip
+    env = make_plan_env("stop-and-go")
+    env.reset(seed=seeds("eval", 1)[0])
+    base = env.unwrapped
+    lead = base._others[0]
+    start, dt, steps = lead.position[0], base.dt, 0
+    speeds = []
+    while base._control_steps * dt < 40.0:
+        env.unwrapped.step(np.zeros(2))  # the ego brakes to a stop; only the traffic matters
+        speeds.append(lead.speed)
+        steps += 1
+    p = lead._profile
+    assert min(speeds) == 0.0 and speeds[-1] == p.speed  # it stood, then drove off again
+    # distance: the cruise, both ramps and the standstill (the steps' trapezoids are exact but
+    # for the few steps that straddle a kink of the speed curve)
+    t = steps * dt
+    ramp_down, ramp_up = p.speed / p.decel, p.speed / p.accel
+    cruise = t - ramp_down - p.duration - ramp_up
+    expected = p.speed * (cruise + 0.5 * ramp_down + 0.5 * ramp_up)
+    assert lead.position[0] - start == pytest.approx(expected, abs=0.01)
+    assert {v.speed for v in base._others[: base._n_leads]} == {lead.speed}  # one column
+
+
+def test_the_expert_waits_behind_a_standing_column_it_cannot_pull_out_past():
+    """Seed 1000063: stopped 4.4 m behind the column, a lane change would clip its rear."""
+    m = run_episode(make_plan_env("stop-and-go"), Expert(), 1000063, "stop-and-go")
+    assert m.success, m

@@ -50,9 +50,10 @@ def _write(directory: Path, name: str, text: str) -> Path:
     return path
 
 
-def test_the_four_families_are_discovered_in_role_order():
-    assert FAMILIES == ("clear", "parked", "oncoming", "oncoming-hard")
-    assert [load_scenario(f).role for f in FAMILIES] == ["demo", "demo", "train", "held_out"]
+def test_the_built_in_families_are_discovered_in_role_order():
+    assert FAMILIES == ("clear", "parked", "stop-and-go", "oncoming", "oncoming-hard")
+    roles = [load_scenario(f).role for f in FAMILIES]
+    assert roles == ["demo", "demo", "demo", "train", "held_out"]
 
 
 def test_discovery_lists_any_yaml_by_role_then_name(tmp_path):
@@ -82,6 +83,9 @@ def test_a_family_by_path_is_named_by_its_file(tmp_path):
         ("lead_gap: [20.0, 30.0]\n", "lead_gap"),  # no room to stop behind the lead
         ("lead_speed: [20.0, 24.0]\n", "route_length"),  # finishes without overtaking
         ("lead_speed: [0.0, 0.0]\ntraffic:\n  leads: idm\n", "traffic.leads"),
+        ("lead_stop: true\ntraffic:\n  leads: idm\n", "lead_stop"),  # a stop is scripted
+        ("lead_stop: true\nlead_stop_decel: 0.0\n", "lead_stop_decel"),
+        ("lead_stop: true\nlead_stop_at: [9.0, 3.0]\n", "lead_stop_at"),
     ],
 )
 def test_a_bad_yaml_fails_in_one_line_naming_file_and_field(tmp_path, text, field):
