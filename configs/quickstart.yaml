@@ -26,3 +26,6 @@ finetune:
     episodes: 50
 eval:
   episodes: 50
+  # the families the quickstart's planners learn or are tested out of distribution on; stop-and-go
+  # joins when the default demonstrations include it (README "Scenarios")
+  families: [clear, parked, oncoming, oncoming-hard]

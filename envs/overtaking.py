@@ -133,10 +133,17 @@ class ReactiveVehicle(IDMVehicle):
 
 
 def _traffic_vehicle(
-    model: str, road: Road, position: np.ndarray, heading: float, speed: float
+    model: str,
+    road: Road,
+    position: np.ndarray,
+    heading: float,
+    speed: float,
+    profile: StopProfile | None = None,
 ) -> Vehicle:
-    cls = ReactiveVehicle if model == "idm" else ScriptedVehicle
-    return cls(road, position, heading, speed)
+    """A vehicle of the traffic model; a stop profile is scripted (``validate`` refuses idm)."""
+    if model == "idm":
+        return ReactiveVehicle(road, position, heading, speed)
+    return ScriptedVehicle(road, position, heading, speed, profile)
 
 
 class OvertakingEnv(AbstractEnv):
@@ -296,10 +303,9 @@ class OvertakingEnv(AbstractEnv):
         profile = self._stop_profile(rng, lead_speed) if cfg.lead_stop else None
         for x in lead_xs:
             position = np.array([x, EGO_LANE_Y])
-            if profile is None:
-                lead = _traffic_vehicle(cfg.traffic.leads, self.road, position, 0.0, lead_speed)
-            else:
-                lead = ScriptedVehicle(self.road, position, 0.0, lead_speed, profile)
+            lead = _traffic_vehicle(
+                cfg.traffic.leads, self.road, position, 0.0, lead_speed, profile
+            )
             lead.color = VehicleGraphics.BLUE
             self._others.append(lead)
         self._n_leads = len(self._others)  # the leads, then the oncoming vehicles

@@ -37,7 +37,7 @@ from rl_bridge.bridge import bridge_step, transition_log_prob
 from rl_bridge.config import param
 from rl_bridge.errors import ConfigError
 from rl_bridge.nets import Critic, NetConfig
-from rl_bridge.policy import BridgePlanner
+from rl_bridge.policy import BridgePlanner, ranked_anchor
 
 
 @dataclass
@@ -113,10 +113,8 @@ class BridgeActor(TensorDictModuleBase):
             if stochastic:
                 probs = logits.softmax(-1)
                 anchor = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
-            elif anchor_rank == 1:
-                anchor = logits.argmax(-1)
-            else:
-                anchor = planner.select_anchor(ctx, anchor_rank)
+            else:  # the temperature keeps the logits' order
+                anchor = ranked_anchor(logits, anchor_rank)
             log_probs = [logits.log_softmax(-1).gather(-1, anchor.unsqueeze(-1)).squeeze(-1)]
         eta, floor = (cfg.eta, cfg.min_std_sample) if stochastic else (0.0, 0.0)
         noise = None

@@ -100,13 +100,20 @@ class PlannerConfig:
     def check(self) -> None:
         """Refuse a full-diffusion schedule that does not reach N(0, I) at T (its chain's start):
         the paper's bridge schedule (beta_d 2) keeps alpha_T = 0.58 of the plan."""
+        if self.generator != "full":
+            return
         alpha_T = self.schedule().alpha(self.T)
-        if self.generator == "full" and alpha_T > FULL_MAX_ALPHA_T:
+        if alpha_T > FULL_MAX_ALPHA_T:
             raise ConfigError(
                 f"config key 'planner.beta_d': generator 'full' starts from N(0, I), which needs "
                 f"alpha_T <= {FULL_MAX_ALPHA_T}; beta_d={self.beta_d}, beta_min={self.beta_min}, "
                 f"T={self.T} give {alpha_T:.3f} (beta_d=19.9 gives 0.007)"
             )
+
+
+def ranked_anchor(logits: Tensor, rank: int = 1) -> Tensor:
+    """(B,) index of the rank-th largest of logits (B, K): rank 1 is the argmax."""
+    return logits.argmax(-1) if rank == 1 else logits.topk(rank, dim=-1).indices[:, -1]
 
 
 def demo_target(frames: TensorDictBase, plan_space: str) -> Tensor:
@@ -213,12 +220,7 @@ class BridgePlanner(nn.Module):
             return torch.zeros(
                 ctx.scene.tokens.shape[0], dtype=torch.long, device=self.anchors.device
             )
-        logits = self.anchor_logits(ctx)
-        if rank == 1:
-            return logits.argmax(-1)
-        if not 1 <= rank <= logits.shape[-1]:
-            raise ValueError(f"anchor rank must be in 1..{logits.shape[-1]}, got {rank}")
-        return logits.topk(rank, dim=-1).indices[:, -1]
+        return ranked_anchor(self.anchor_logits(ctx), rank)
 
     def condition(self, anchor: Tensor) -> Tensor:
         """What the denoiser sees besides x_t (B, D): the bridge's anchor x_T, zeros otherwise
@@ -236,7 +238,7 @@ class BridgePlanner(nn.Module):
         """
         cond = self.condition(anchor)
         if self.cfg.generator == "bridge":
-            return self.anchors[anchor], cond
+            return cond, cond
         _, alpha, sigma = self.schedule.coefficients(self.schedule.T)
         mean = alpha * self.anchors[anchor] if self.cfg.generator == "truncated" else cond
         return (mean if noise is None else mean + sigma * noise), cond

@@ -175,7 +175,6 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
             out=str(store / "dagger" / k_imitation),
         )
         imitation = final_checkpoint(agg.out)
-    imitation_only = variant in cfg.imitation_only
     ft = pipe.finetune
     k_ft = _stage_key(ft, k_imitation)
     ft = replace(ft, init=str(imitation), data=collect.out, out=str(store / "finetune" / k_ft))
@@ -197,7 +196,7 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
     }
     if ft.policy != "bridge":  # a Gaussian baseline does not start from the imitation planner
         del evals["pretrained"]
-    if imitation_only:
+    if variant in cfg.imitation_only:
         stages = [s for s in stages if s.name != "finetune"]
         del evals["finetuned"]
     directory = root / "runs" / variant / f"seed_{seed}"

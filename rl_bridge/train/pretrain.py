@@ -110,8 +110,9 @@ def validate(planner: BridgePlanner, frames: TensorDict, batch: int) -> dict[str
     for start in range(0, n, batch):
         part = frames[start : start + batch]
         obs, expert = part["observation"], part["expert_plan"]
-        losses = planner.il_loss(obs, planner.target(part), generator=gen)
-        target = nearest_anchor(planner.normalize(planner.target(part)), planner.anchors)
+        targets = planner.target(part)
+        losses = planner.il_loss(obs, targets, generator=gen)
+        target = nearest_anchor(planner.normalize(targets), planner.anchors)
         logits = planner.anchor_logits(planner.encode(obs))
         top3 = logits.topk(min(3, logits.shape[-1]), dim=-1).indices
         plan = planner.plan(obs)
