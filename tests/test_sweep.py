@@ -103,6 +103,13 @@ def test_every_run_has_a_manifest_and_the_aggregate_matches_it(sweep):
         assert cell["mean"] == pytest.approx(np.mean(list(cell["per_seed"].values())))
     text = report.read_text()
     assert "| clear | il0 | finetuned |" in text and "h of wall time" in text
+    # the summary names the imitation planner both variants share once, each fine-tuned one apart
+    summary = [line for line in text.splitlines() if line.startswith("| il")]
+    assert [line.split(" | ")[0] for line in summary[:3]] == [
+        "| il1 = il0, pretrained",
+        "| il1, finetuned",
+        "| il0, finetuned",
+    ]
     assert (out / "report" / "curves.png").is_file()
 
 

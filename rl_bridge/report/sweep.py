@@ -43,6 +43,7 @@ class RunResult:
     variant: str
     seed: int
     evals: dict[str, dict[str, dict[str, float]]]  # planner -> family -> summary
+    sources: dict[str, str]  # planner -> its evaluation's file, shared by runs sharing the planner
     finetune_dir: Path | None  # None: an imitation-only run
     finetune_wall_s: float | None
     finetune_plans: int | None
@@ -69,6 +70,7 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
                 info["variant"],
                 int(info["seed"]),
                 evals,
+                {name: Path(path).name for name, path in info["eval"].items()},
                 Path(info["stages"]["finetune"]["dir"]) if "finetune" in info["stages"] else None,
                 info["stage_wall_s"].get("finetune"),
                 info.get("finetune_plans"),
@@ -108,7 +110,8 @@ def _families(runs: Sequence[RunResult]) -> list[str]:
 
 def aggregate_runs(runs: Sequence[RunResult]) -> dict:
     """variant -> {"seeds", "planners": {planner: {family: {metric: {mean, ci, per_seed}},
-    "episodes"}}, "finetune_wall_s", "finetune_plans"}, variants in first-seen order."""
+    "episodes"}}, "sources": {planner: evaluation file per seed}, "finetune_wall_s",
+    "finetune_plans"}, variants in first-seen order."""
     rng = np.random.default_rng(0)
     out: dict = {}
     for variant in dict.fromkeys(r.variant for r in runs):
@@ -138,6 +141,7 @@ def aggregate_runs(runs: Sequence[RunResult]) -> dict:
         out[variant] = {
             "seeds": [r.seed for r in mine],
             "planners": planners,
+            "sources": {p: [r.sources[p] for r in mine if p in r.sources] for p in planners},
             "finetune_wall_s": float(np.mean(walls)) if walls else None,
             "finetune_plans": int(np.mean(plans)) if plans else None,
         }
@@ -150,15 +154,19 @@ def _cell(stat: dict) -> str:
     return f"{stat['mean']:.1f} [{lo:.1f}, {hi:.1f}] ({seeds})"
 
 
+def _table_families(agg: dict) -> list[str]:
+    return list(
+        dict.fromkeys(f for v in agg.values() for table in v["planners"].values() for f in table)
+    )
+
+
 def sweep_table(agg: dict) -> str:
     """Markdown: one row per (family, variant, planner); mean [95 % CI] (each seed's value)."""
     metrics = (*RATES, *MEANS)
     header = "| family | variant | planner | " + " | ".join(HEADERS[m] for m in metrics)
     header += " | seeds x episodes |"
     rows = [header, "|---" * (len(metrics) + 4) + "|"]
-    families = list(
-        dict.fromkeys(f for v in agg.values() for table in v["planners"].values() for f in table)
-    )
+    families = _table_families(agg)
     for family in families:
         for variant, v in agg.items():
             for planner, table in v["planners"].items():
@@ -171,6 +179,36 @@ def sweep_table(agg: dict) -> str:
                     f"| {family} | {variant} | {planner} | {stats} | {len(eps)} x {eps[0]} |"
                 )
     return "\n".join(rows)
+
+
+def summary_table(agg: dict, metric: str = "success_rate") -> str:
+    """Markdown: one row per planner, one column per family, "mean [95 % CI]" of ``metric``.
+
+    Variants that share a planner (the bridge variants' one imitation planner per seed) share
+    its evaluation files; they get one row naming them all."""
+    families = _table_families(agg)
+    rows: dict[tuple, list[str]] = {}  # (planner, its evaluation files) -> variants
+    cells: dict[tuple, tuple[str, list[str], int]] = {}
+    for variant, v in agg.items():
+        for planner, table in v["planners"].items():
+            key = (planner, tuple(v["sources"][planner]))
+            rows.setdefault(key, []).append(variant)
+            texts = []
+            for family in families:
+                if family in table:
+                    lo, hi = table[family][metric]["ci95"]
+                    texts.append(f"{table[family][metric]['mean']:.1f} [{lo:.1f}, {hi:.1f}]")
+                else:
+                    texts.append("-")
+            cells[key] = (planner, texts, len(v["seeds"]))
+    lines = [
+        f"| planner | seeds | {' | '.join(families)} |",
+        "|---" * (len(families) + 2) + "|",
+    ]
+    for key, variants in rows.items():
+        planner, texts, n_seeds = cells[key]
+        lines.append(f"| {' = '.join(variants)}, {planner} | {n_seeds} | {' | '.join(texts)} |")
+    return "\n".join(lines)
 
 
 def cost_table(agg: dict) -> str:
@@ -264,6 +302,17 @@ def sweep_cost_s(sweep_dir: str | Path) -> float:
     return stages + evals
 
 
+def _episodes_note(agg: dict) -> str:
+    counts = {
+        n
+        for v in agg.values()
+        for table in v["planners"].values()
+        for cell in table.values()
+        for n in cell["episodes_per_seed"]
+    }
+    return f"{' or '.join(map(str, sorted(counts)))} episodes per family and seed"
+
+
 def write_sweep_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Path:
     """results.md, results.json, success_<planner>.png and curves.png for a sweep directory."""
     runs = load_runs(sweep_dir)
@@ -278,6 +327,12 @@ def write_sweep_report(sweep_dir: str | Path, out_dir: str | Path | None = None)
         "Mean over seeds [95 % interval] (each seed's value). Success and collision: a bootstrap "
         "over seeds and episodes; driving score: over seeds (rl_bridge/report/sweep.py). "
         "Evaluation seeds, deterministic planners.",
+        "",
+        f"Success [%], mean over seeds [95 % interval], {_episodes_note(agg)}:",
+        "",
+        summary_table(agg),
+        "",
+        "Every metric with each seed's value:",
         "",
         sweep_table(agg),
         "",
