@@ -15,6 +15,7 @@ from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import load_config
 from rl_bridge.errors import ConfigError
 from rl_bridge.pipeline import run_stage
+from rl_bridge.report.curves import read_scalars
 from rl_bridge.report.sweep import aggregate_runs, bootstrap_interval, load_runs, write_sweep_report
 from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
 
@@ -111,6 +112,14 @@ def test_every_run_has_a_manifest_and_the_aggregate_matches_it(sweep):
         "| il0, finetuned",
     ]
     assert (out / "report" / "curves.png").is_file()
+
+
+def test_fine_tuning_wall_time_adds_up_the_sessions_of_a_resumed_run(sweep):
+    out, _ = sweep
+    first = next(r for r in load_runs(out) if (r.variant, r.seed) == ("il1", 0))
+    steps, elapsed = read_scalars(first.finetune_dir / "tensorboard")["time/elapsed_s"]
+    # its first iteration ran in the interrupted session, the second after the resume
+    assert list(steps) == [32, 64] and first.finetune_wall_s == elapsed[-1] > elapsed[0] > 0
 
 
 def test_bootstrap_interval_matches_the_binomial_error_of_one_seed():

@@ -65,14 +65,16 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
             }
         except (OSError, KeyError, json.JSONDecodeError) as exc:
             raise UserError(f"{manifest}: an evaluation it names is unreadable: {exc!r}") from None
+        finetune = info["stages"].get("finetune")
+        finetune_dir = Path(finetune["dir"]) if finetune else None
         runs.append(
             RunResult(
                 info["variant"],
                 int(info["seed"]),
                 evals,
                 {name: Path(path).name for name, path in info["eval"].items()},
-                Path(info["stages"]["finetune"]["dir"]) if "finetune" in info["stages"] else None,
-                info["stage_wall_s"].get("finetune"),
+                finetune_dir,
+                _run_elapsed_s(finetune_dir) or info["stage_wall_s"].get("finetune"),
                 info.get("finetune_plans"),
             )
         )
@@ -82,6 +84,15 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
     order = list(OmegaConf.load(config).get("variants", {})) if config.is_file() else []
     rank = {v: i for i, v in enumerate(order)}
     return sorted(runs, key=lambda r: (rank.get(r.variant, len(rank)), r.variant, r.seed))
+
+
+def _run_elapsed_s(run_dir: Path | None) -> float | None:
+    """[s] a fine-tuning run's own clock at its last iteration: it adds up the sessions of a run
+    that was interrupted and resumed, where the sweep's stage timer saw only the last one."""
+    if run_dir is None or not (run_dir / "tensorboard").is_dir():
+        return None
+    elapsed = read_scalars(run_dir / "tensorboard").get("time/elapsed_s")
+    return float(elapsed[1][-1]) if elapsed is not None and len(elapsed[1]) else None
 
 
 def bootstrap_interval(
