@@ -14,6 +14,8 @@ collector:
   workers: 2
   frames_per_batch: 640
   total_frames: 128000
+loss:
+  il_coef: 0.1        # the imitation regulariser's weight (README "Results": 1 and 0 compared)
 optim:
   lr_actor: 3.0e-5
   epochs: 2

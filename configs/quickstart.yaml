@@ -1,6 +1,6 @@
-# The main job on a laptop CPU (about 15 minutes on 2 cores): expert demos, imitation
+# The main job on a laptop CPU (about 17 minutes on 2 cores): expert demos, imitation
 # pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on every family.
-# The fine-tuning recipe is the default one (rl_bridge/train/finetune.py), on half its plans; the
+# The fine-tuning recipe is the default one (rl_bridge/train/finetune.py), on 80,000 plans; the
 # demonstrations (400 episodes per family) and pretraining (15 epochs, two warm-restart cycles)
 # are smaller than the default run's. Everything lands in `out`; running the command again
 # resumes.
@@ -20,7 +20,7 @@ finetune:
   threads: 2
   collector:
     frames_per_batch: 640
-    total_frames: 64000
+    total_frames: 80000
   eval:
     every: 20
     episodes: 50

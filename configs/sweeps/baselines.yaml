@@ -1,19 +1,19 @@
-# The baselines sweep (README "Results over seeds"): the default pipeline (configs/collect.yaml,
+# The baselines sweep (README "Results"): the default pipeline (configs/collect.yaml,
 # pretrain.yaml, finetune.yaml: 1,200 demonstration episodes per family, 14 pretraining epochs,
 # 128,000 fine-tuning plans), 5 fine-tuning variants x 3 seeds, every run evaluated on 200
 # episodes per family. Each seed's demonstrations and imitation planner are shared by the three
 # bridge variants; the Gaussian ones use the same demonstrations (BC, IL term) but not the planner.
-# Cost here: about 6 h of wall time on 2 cores in all (3 x (2.5 + 11) min of imitation, 15 x
-# about 17-25 min of fine-tuning, 24 evaluations of 2-4 min); run it in the background, re-run
-# the same command to resume.
+# Cost here, timed alone: about 4 h of wall time on 2 cores in all (3 x (2 + 11.5) min of
+# imitation, 9 x 15-16.5 min of bridge and 6 x 7-8 min of Gaussian fine-tuning, 24 evaluations of
+# 0.5-2 min); run it in the background, re-run the same command to resume.
 out: runs/sweeps/baselines
 pipeline: null  # the defaults
 variants:
-  bridge-il1: []
-  bridge-il0.1: [finetune.loss.il_coef=0.1]
+  bridge-il1: [finetune.loss.il_coef=1.0]
+  bridge-il0.1: [finetune.loss.il_coef=0.1]  # the default since this sweep
   bridge-il0: [finetune.loss.il_coef=0.0]
   gaussian-scratch: [finetune.policy=gaussian, finetune.loss.il_coef=0.0]
-  gaussian-bc: [finetune.policy=gaussian, finetune.gaussian.bc_epochs=5]
+  gaussian-bc: [finetune.policy=gaussian, finetune.gaussian.bc_epochs=5, finetune.loss.il_coef=1.0]
 seeds: [0, 1, 2]
 eval:
   episodes: 200

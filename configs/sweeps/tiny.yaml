@@ -7,7 +7,7 @@ overrides:  # one process per stage where that is an option: process start-up do
   - collect.workers=1
   - finetune.eval.workers=1
 variants:
-  il1: []
+  il1: [finetune.loss.il_coef=1.0]
   il0: [finetune.loss.il_coef=0.0]
 seeds: [0, 1]
 eval:
