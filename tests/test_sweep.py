@@ -162,7 +162,7 @@ def test_where_a_stage_runs_does_not_make_it_another_stage(tmp_path):
              "finetune.collector.ray.address=auto"]  # fmt: skip
     keys = [
         [s.key for s in plan_sweep(replace(cfg, overrides=[*cfg.overrides, *extra]))[0].stages]
-        for extra in ([], moved, ["finetune.loss.il_coef=0.5"])
+        for extra in ([], moved, ["finetune.optim.epochs=3"])
     ]
     assert keys[0] == keys[1]  # a run begun here can be finished on a cluster
     assert keys[0][:2] == keys[2][:2] and keys[0][2] != keys[2][2]
