@@ -1,5 +1,6 @@
-# The main job on a laptop CPU (about 17 minutes on 2 cores): expert demos, imitation
-# pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on every family.
+# The main job on a laptop CPU (16 minutes of stages on 2 cores, set-up apart): expert demos,
+# imitation pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on
+# every family.
 # The fine-tuning recipe is the default one (rl_bridge/train/finetune.py), on 80,000 plans; the
 # demonstrations (400 episodes per family) and pretraining (15 epochs, two warm-restart cycles)
 # are smaller than the default run's. Everything lands in `out`; running the command again
@@ -15,7 +16,7 @@ pretrain:
     t0: 5
     t_mult: 2
 dagger:
-  rounds: 0           # off, as in the default pipeline (README, "Imitation")
+  rounds: 0           # off, as in the default pipeline (README, "The pipeline")
 finetune:
   threads: 2
   collector:

@@ -109,7 +109,7 @@ class ScriptedVehicle(Vehicle):
         """Scripted: ignores actions."""
 
     def step(self, dt: float) -> None:
-        if self._profile is not None:  # the mean speed over the step: exact for linear ramps
+        if self._profile is not None:  # trapezoid: exact within a ramp, close across a kink
             v0, v1 = self.speed, self._profile(self._time + dt)
             self.position = self.position + 0.5 * (v0 + v1) * dt * self._direction
             self._time += dt

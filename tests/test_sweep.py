@@ -114,12 +114,13 @@ def test_every_run_has_a_manifest_and_the_aggregate_matches_it(sweep):
     assert (out / "report" / "curves.png").is_file()
 
 
-def test_fine_tuning_wall_time_adds_up_the_sessions_of_a_resumed_run(sweep):
+def test_fine_tuning_wall_time_is_the_runs_own_clock(sweep):
     out, _ = sweep
     first = next(r for r in load_runs(out) if (r.variant, r.seed) == ("il1", 0))
     steps, elapsed = read_scalars(first.finetune_dir / "tensorboard")["time/elapsed_s"]
-    # its first iteration ran in the interrupted session, the second after the resume
-    assert list(steps) == [32, 64] and first.finetune_wall_s == elapsed[-1] > elapsed[0] > 0
+    # one iteration in the interrupted session, one after the resume; the run's clock carries on
+    # over a resume (tests/test_learner.py), the stage timer of the last session does not
+    assert list(steps) == [32, 64] and first.finetune_wall_s == elapsed[-1]
 
 
 def test_bootstrap_interval_matches_the_binomial_error_of_one_seed():

@@ -5,7 +5,7 @@
 # bridge variants; the Gaussian ones use the same demonstrations (BC, IL term) but not the planner.
 # Cost here, timed alone: about 4 h of wall time on 2 cores in all (3 x (2 + 11.5) min of
 # imitation, 9 x 15-16.5 min of bridge and 6 x 7-8 min of Gaussian fine-tuning, 24 evaluations of
-# 0.5-2 min); run it in the background, re-run the same command to resume.
+# 0.3-2 min); run it in the background, re-run the same command to resume.
 out: runs/sweeps/baselines
 pipeline: null  # the defaults
 variants:
