@@ -12,6 +12,7 @@ collect:
 pretrain:
   threads: 2          # each stage runs alone here, so it may use both cores
   optim:
+    lr: 2.0e-3        # fewer updates than the default run's, so a larger step (README "The quickstart")
     epochs: 15
     t0: 5
     t_mult: 2
