@@ -1,10 +1,10 @@
-# The main job on a laptop CPU (16 minutes of stages on 2 cores, set-up apart): expert demos,
-# imitation pretraining, PPO fine-tuning, and evaluation of expert / pretrained / fine-tuned on
-# every family.
+# The main job on a laptop CPU (13 minutes of stages on 2 cores; 14 min 20 s with set-up on a
+# fresh clone): expert demos, imitation pretraining, PPO fine-tuning, and evaluation of expert /
+# pretrained / fine-tuned on every family.
 # The fine-tuning recipe is the default one (rl_bridge/train/finetune.py), on 80,000 plans; the
-# demonstrations (400 episodes per family) and pretraining (15 epochs, two warm-restart cycles)
-# are smaller than the default run's. Everything lands in `out`; running the command again
-# resumes.
+# demonstrations (400 episodes per family) and pretraining (15 epochs, two warm-restart cycles,
+# at a larger learning rate) are smaller than the default run's. Everything lands in `out`;
+# running the command again resumes.
 out: runs/quickstart
 collect:
   families: [clear, parked]
