@@ -114,6 +114,15 @@ def test_every_run_has_a_manifest_and_the_aggregate_matches_it(sweep):
     assert (out / "report" / "curves.png").is_file()
 
 
+def test_a_cells_interval_does_not_depend_on_the_other_cells(sweep):
+    out, _ = sweep
+    runs = load_runs(out)
+    whole = aggregate_runs(runs)
+    alone = aggregate_runs([r for r in reversed(runs) if r.variant == "il0"])
+    assert alone["il0"]["planners"] == whole["il0"]["planners"]
+    assert all(r.curves for r in runs)  # the validation curves, read with the run
+
+
 def test_fine_tuning_wall_time_is_the_runs_own_clock(sweep):
     out, _ = sweep
     first = next(r for r in load_runs(out) if (r.variant, r.seed) == ("il1", 0))

@@ -2,20 +2,22 @@
 cost of each variant, and learning curves with a band over seeds (Markdown, JSON, PNG).
 
 Intervals: a two-level bootstrap over seeds and episodes, percentile method, 10,000 draws from a
-fixed generator. Each draw resamples the seeds with replacement and then, for a rate (success,
-collision), each drawn seed's episodes: k ~ Binomial(n, p_seed) of its n episodes. The JSONs hold
-rates per seed, and those are all the episodes' outcomes a rate needs. The driving score is a
-mean of per-episode scores the JSONs do not keep, so its interval resamples seeds only. With 3
-seeds the seed level dominates; the interval says how far another 3 seeds could land, not a
-standard error of the episodes alone.
+generator of the cell's own, seeded from its variant, planner, family and metric, so a cell's
+interval does not depend on which other cells the sweep holds or their order. Each draw resamples
+the seeds with replacement and then, for a rate (success, collision), each drawn seed's episodes:
+k ~ Binomial(n, p_seed) of its n episodes. The JSONs hold rates per seed, and those are all the
+episodes' outcomes a rate needs. The driving score is a mean of per-episode scores the JSONs do
+not keep, so its interval resamples seeds only. With 3 seeds the seed level dominates; the
+interval says how far another 3 seeds could land, not a standard error of the episodes alone.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +49,8 @@ class RunResult:
     finetune_dir: Path | None  # None: an imitation-only run
     finetune_wall_s: float | None
     finetune_plans: int | None
+    # the fine-tuning run's validation curves, eval/* tag -> (plans, values), read once
+    curves: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict, compare=False)
 
 
 def load_runs(sweep_dir: str | Path) -> list[RunResult]:
@@ -67,6 +71,8 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
             raise UserError(f"{manifest}: an evaluation it names is unreadable: {exc!r}") from None
         finetune = info["stages"].get("finetune")
         finetune_dir = Path(finetune["dir"]) if finetune else None
+        scalars = _finetune_scalars(finetune_dir)
+        elapsed = scalars.get("time/elapsed_s")
         runs.append(
             RunResult(
                 info["variant"],
@@ -74,8 +80,13 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
                 evals,
                 {name: Path(path).name for name, path in info["eval"].items()},
                 finetune_dir,
-                _run_elapsed_s(finetune_dir) or info["stage_wall_s"].get("finetune"),
+                # the run's own clock at its last iteration adds up the sessions of a run that
+                # was interrupted and resumed, where the sweep's stage timer saw only the last
+                float(elapsed[1][-1])
+                if elapsed is not None and len(elapsed[1])
+                else info["stage_wall_s"].get("finetune"),
                 info.get("finetune_plans"),
+                {tag: v for tag, v in scalars.items() if tag.startswith("eval/")},
             )
         )
     if not runs:
@@ -86,13 +97,15 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
     return sorted(runs, key=lambda r: (rank.get(r.variant, len(rank)), r.variant, r.seed))
 
 
-def _run_elapsed_s(run_dir: Path | None) -> float | None:
-    """[s] a fine-tuning run's own clock at its last iteration: it adds up the sessions of a run
-    that was interrupted and resumed, where the sweep's stage timer saw only the last one."""
+def _finetune_scalars(run_dir: Path | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     if run_dir is None or not (run_dir / "tensorboard").is_dir():
-        return None
-    elapsed = read_scalars(run_dir / "tensorboard").get("time/elapsed_s")
-    return float(elapsed[1][-1]) if elapsed is not None and len(elapsed[1]) else None
+        return {}
+    return read_scalars(run_dir / "tensorboard")
+
+
+def _cell_rng(*names: str) -> np.random.Generator:
+    """A cell's own generator: its interval is the same whatever else the sweep holds."""
+    return np.random.default_rng(zlib.crc32("/".join(names).encode()))
 
 
 def bootstrap_interval(
@@ -123,7 +136,6 @@ def aggregate_runs(runs: Sequence[RunResult]) -> dict:
     """variant -> {"seeds", "planners": {planner: {family: {metric: {mean, ci, per_seed}},
     "episodes"}}, "sources": {planner: evaluation file per seed}, "finetune_wall_s",
     "finetune_plans"}, variants in first-seen order."""
-    rng = np.random.default_rng(0)
     out: dict = {}
     for variant in dict.fromkeys(r.variant for r in runs):
         mine = sorted((r for r in runs if r.variant == variant), key=lambda r: r.seed)
@@ -139,7 +151,11 @@ def aggregate_runs(runs: Sequence[RunResult]) -> dict:
                 cell: dict = {"episodes_per_seed": episodes}
                 for metric in (*RATES, *MEANS):
                     values = [float(s[metric]) for _, s in rows]
-                    ci = bootstrap_interval(values, episodes if metric in RATES else None, rng)
+                    ci = bootstrap_interval(
+                        values,
+                        episodes if metric in RATES else None,
+                        _cell_rng(variant, planner, family, metric),
+                    )
                     cell[metric] = {
                         "mean": float(np.mean(values)),
                         "ci95": list(ci),
@@ -268,14 +284,8 @@ def seed_curves(runs: Sequence[RunResult], tag: str) -> dict[str, tuple[np.ndarr
     for variant in dict.fromkeys(r.variant for r in runs):
         series = []
         for r in runs:
-            if (
-                r.variant == variant
-                and r.finetune_dir
-                and (r.finetune_dir / "tensorboard").is_dir()
-            ):
-                scalars = read_scalars(r.finetune_dir / "tensorboard")
-                if tag in scalars:
-                    series.append(dict(zip(*scalars[tag], strict=True)))
+            if r.variant == variant and tag in r.curves:
+                series.append(dict(zip(*r.curves[tag], strict=True)))
         if not series:
             continue
         steps = sorted(set.intersection(*(set(s) for s in series)))
