@@ -1,7 +1,8 @@
-# Expert demonstrations for the default pretraining run (in-distribution families only).
+# Expert demonstrations for the default pretraining run: the in-distribution families only, 1,000
+# episodes each (2 min 34 s on 2 workers here; 160,448 frames kept of 217,275).
 out: runs/demos
-families: [clear, parked]
-episodes: 1200
+families: [clear, parked, stop-and-go]
+episodes: 1000
 seed_start: 0
 workers: 2
 filter:

@@ -4,7 +4,7 @@ data: runs/demos
 init: runs/pretrain/checkpoints/best.pt
 out: runs/dagger
 rounds: 3
-families: [clear, parked]
+families: [clear, parked, stop-and-go]
 episodes: 150
 seed_start: 50000
 threads: 2

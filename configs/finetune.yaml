@@ -8,8 +8,8 @@ threads: 2            # set 1 if another job shares the CPU: 2 threads on a load
 actor:
   finetune_steps: 5   # the last 5 of 20 bridge steps; a frozen pretrained copy runs the rest
 env:
-  families: [oncoming, clear, parked]
-  weights: [0.6, 0.2, 0.2]
+  families: [oncoming, clear, parked, stop-and-go]
+  weights: [0.5, 0.15, 0.15, 0.2]
 collector:
   workers: 2
   frames_per_batch: 640
@@ -25,4 +25,4 @@ optim:
 eval:
   every: 20
   episodes: 50
-  families: [oncoming, clear, parked]  # oncoming-hard is held out: evaluate.py measures it
+  families: [oncoming, clear, parked, stop-and-go]  # oncoming-hard is held out: evaluate.py measures it

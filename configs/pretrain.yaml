@@ -1,6 +1,8 @@
-# The default imitation pretraining run (paper Alg. 1): K = 60 anchors, AdamW 3e-4, 14 epochs of
-# one cosine cycle over the 2,400 demonstration episodes of configs/collect.yaml (about 11 minutes
-# on 2 threads here; more episodes at the same updates beat more epochs over fewer, see README).
+# The default imitation pretraining run (paper Alg. 1): K = 60 anchors, AdamW, 14 epochs of one
+# cosine cycle over the 3,000 demonstration episodes of configs/collect.yaml (about 12 minutes on
+# 2 threads here). The learning rate is 2e-3, not the paper's 3e-4: at 3e-4 the same epochs leave
+# the anchor classifier under-fitted (validation top-1 0.86-0.91 against 0.95-0.96) and it fails
+# in distribution (README "Results").
 data: runs/demos
 out: runs/pretrain
 seed: 0
@@ -10,7 +12,7 @@ planner:
   n_anchors: 60
   n_steps: 20
 optim:
-  lr: 3.0e-4
+  lr: 2.0e-3
   batch_size: 256
   epochs: 14
   t0: 14

@@ -20,14 +20,18 @@ dagger:
   rounds: 0           # off, as in the default pipeline (README, "The pipeline")
 finetune:
   threads: 2
+  env:                # the quickstart keeps the mixture it was measured with, before stop-and-go
+    families: [oncoming, clear, parked]
+    weights: [0.6, 0.2, 0.2]
   collector:
     frames_per_batch: 640
     total_frames: 80000
   eval:
     every: 20
     episodes: 50
+    families: [oncoming, clear, parked]
 eval:
   episodes: 50
-  # the families the quickstart's planners learn or are tested out of distribution on; stop-and-go
-  # joins when the default demonstrations include it (README "Scenarios")
+  # the families the quickstart's planners learn or are tested out of distribution on; its
+  # demonstrations are still those of clear and parked only (README "The quickstart")
   families: [clear, parked, oncoming, oncoming-hard]

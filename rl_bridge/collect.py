@@ -55,9 +55,10 @@ class PerturbConfig:
 class CollectConfig:
     out: str = param("runs/demos", "dataset directory to create")
     families: list[str] = param(
-        ["clear", "parked"], "families to demonstrate: role demo, names or scenario YAML paths"
+        ["clear", "parked", "stop-and-go"],
+        "families to demonstrate: role demo, names or scenario YAML paths",
     )
-    episodes: int = param(1200, "episodes per family", ge=1)
+    episodes: int = param(1000, "episodes per family", ge=1)
     seed_start: int = param(0, "first episode seed; seeds must lie in the demo range", ge=0)
     workers: int = param(2, "worker processes", ge=1)
     control_steps: int = param(5, "control steps per plan (10 Hz control, 2 Hz plans)", ge=1)
@@ -96,11 +97,13 @@ def perturb_plan(plan: np.ndarray, rng: np.random.Generator, cfg: PerturbConfig)
     return out
 
 
-def _record_episode(task: tuple[str, int, int, PerturbConfig]) -> dict[str, np.ndarray | bool]:
-    """Worker: one expert episode -> its frames and whether it succeeded."""
-    family, seed, control_steps, perturb = task
+def record_expert_episode(
+    family: str, seed: int, control_steps: int = 5, perturb: PerturbConfig | None = None
+) -> dict[str, np.ndarray | bool]:
+    """One expert episode -> its frames and whether it succeeded (one env per family and
+    process, kept for the next episode)."""
+    perturb = PerturbConfig() if perturb is None else perturb
     rng = np.random.default_rng([seed, 1])
-    torch.set_num_threads(1)
     env = _ENVS.get((family, control_steps))
     if env is None:
         env = _ENVS[(family, control_steps)] = make_plan_env(family, control_steps)
@@ -123,6 +126,13 @@ def _record_episode(task: tuple[str, int, int, PerturbConfig]) -> dict[str, np.n
         "temporal": np.stack(temporals).astype(np.float32),
         "success": bool(info["success"]),
     }
+
+
+def _record_episode(task: tuple[str, int, int, PerturbConfig]) -> dict[str, np.ndarray | bool]:
+    """Worker: one task of ``collect_demos``."""
+    torch.set_num_threads(1)
+    family, seed, control_steps, perturb = task
+    return record_expert_episode(family, seed, control_steps, perturb)
 
 
 class FrameBuilder:

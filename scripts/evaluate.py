@@ -4,6 +4,7 @@
         --out runs/eval/expert.json
     python scripts/evaluate.py --checkpoint runs/pretrain/checkpoints/best.pt --video runs/gifs
     python scripts/evaluate.py --checkpoint runs/pretrain/checkpoints/best.pt --anchors
+    python scripts/evaluate.py --checkpoint runs/pretrain/checkpoints/best.pt --speeds
 
 With --out FILE.json a report is written to FILE_report/ next to the JSON: report.md with the
 table, success and learning-curve PNGs, and a GIF of the planner (beside the pretrained one it was
@@ -34,6 +35,7 @@ from rl_bridge.evaluate import (
 )
 from rl_bridge.families import load_families
 from rl_bridge.report import EvalResult, evaluation_report
+from rl_bridge.speeds import expert_scenes, reachable_speeds
 
 
 def main() -> None:
@@ -52,6 +54,12 @@ def main() -> None:
         "--anchors",
         action="store_true",
         help="print the checkpoint's anchors (target speed range, each one's speed and offset)",
+    )
+    parser.add_argument(
+        "--speeds",
+        action="store_true",
+        help="print the target speeds the checkpoint's deterministic plans reach over fixed "
+        "expert-driven scenes (stop-and-go, clear, parked), beside the expert's",
     )
     parser.add_argument("--episodes", type=int, default=200, help="episodes per family")
     parser.add_argument("--seed-offset", type=int, default=0, help="offset into the eval seeds")
@@ -74,6 +82,12 @@ def main() -> None:
         if not args.checkpoint:
             raise ConfigError("--anchors needs --checkpoint")
         print(describe_anchors(load_actor(args.checkpoint), args.checkpoint))
+        return
+    if args.speeds:
+        if not args.checkpoint:
+            raise ConfigError("--speeds needs --checkpoint")
+        scenes = expert_scenes()
+        print(reachable_speeds(CheckpointPlanner(args.checkpoint), scenes).describe(scenes.label))
         return
     families = [f for f in args.scenarios.split(",") if f]
     names = [s.name for s in load_families(families, "--scenarios")]

@@ -36,4 +36,4 @@ imitation_only: [bridge-anchor2, bridge-anchor3, bridge-anchor4, bridge-temporal
 seeds: [0, 1, 2]
 eval:
   episodes: 200
-  families: [clear, parked, oncoming, oncoming-hard]
+  families: [clear, parked, stop-and-go, oncoming, oncoming-hard]

@@ -17,4 +17,4 @@ variants:
 seeds: [0, 1, 2]
 eval:
   episodes: 200
-  families: [clear, parked, oncoming, oncoming-hard]
+  families: [clear, parked, stop-and-go, oncoming, oncoming-hard]

@@ -43,7 +43,7 @@ CHECKPOINT_KIND = "pretrain"
 
 @dataclass
 class PretrainOptimConfig:
-    lr: float = param(3e-4, "AdamW learning rate (paper: 3e-4)", gt=0)
+    lr: float = param(2e-3, "AdamW learning rate (the paper's 3e-4 under-fits here)", gt=0)
     weight_decay: float = param(1e-2, "AdamW weight decay", ge=0)
     batch_size: int = param(256, "demonstration frames per update", ge=1)
     epochs: int = param(14, "passes over the training frames (14: one cosine cycle)", ge=1)
