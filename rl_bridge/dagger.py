@@ -58,7 +58,7 @@ class DaggerConfig:
     out: str = param("runs/dagger", "run directory")
     rounds: int = param(3, "aggregation rounds (0: none, the pretrained planner is kept)", ge=0)
     families: list[str] = param(
-        ["clear", "parked", "stop-and-go"], "families rolled out; among the demos', role demo"
+        ["clear", "parked"], "families rolled out; among the demos', role demo"
     )
     episodes: int = param(150, "planner episodes per family and round", ge=1)
     seed_start: int = param(50_000, "first rollout seed (demo range, after the demos' seeds)")

@@ -1,11 +1,14 @@
 # The baselines sweep (README "Results"): the default pipeline (configs/collect.yaml,
-# pretrain.yaml, finetune.yaml: 1,200 demonstration episodes per family, 14 pretraining epochs,
-# 128,000 fine-tuning plans), 5 fine-tuning variants x 3 seeds, every run evaluated on 200
-# episodes per family. Each seed's demonstrations and imitation planner are shared by the three
-# bridge variants; the Gaussian ones use the same demonstrations (BC, IL term) but not the planner.
-# Cost here, timed alone: about 4 h of wall time on 2 cores in all (3 x (2 + 11.5) min of
-# imitation, 9 x 15-16.5 min of bridge and 6 x 7-8 min of Gaussian fine-tuning, 24 evaluations of
-# 0.3-2 min); run it in the background, re-run the same command to resume.
+# pretrain.yaml, finetune.yaml: 1,000 demonstration episodes of each of clear, parked and
+# stop-and-go, 14 pretraining epochs at lr 2e-3, 128,000 fine-tuning plans), 5 fine-tuning
+# variants x 3 seeds, every run evaluated on 200 episodes per family. Each seed's demonstrations
+# and imitation planner are shared by the three bridge variants; the Gaussian ones use the same
+# demonstrations (BC, IL term) but not the planner.
+# The README's tables are this sweep on the previous defaults (clear and parked, lr 3e-4, 4
+# families evaluated): about 4 h of wall time here, timed alone (3 x (2 + 11.5) min of imitation,
+# 9 x 15-16.5 min of bridge and 6 x 7-8 min of Gaussian fine-tuning, 24 evaluations of 0.3-2 min).
+# On the defaults now, expect somewhat more (pretraining 12 min, 5 families evaluated; not yet
+# run). Run it in the background; re-run the same command to resume.
 out: runs/sweeps/baselines
 pipeline: null  # the defaults
 variants:
