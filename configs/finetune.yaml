@@ -1,6 +1,7 @@
-# The default PPO fine-tuning run from the default pretrained checkpoint (about 12 minutes on
-# 2 cores). The recipe: 2 PPO epochs of 20 minibatches of 64 plans per 640 collected, the last 5
-# of 20 bridge steps tuned, and the learner on both cores while the collector workers wait.
+# The default PPO fine-tuning run from the default pretrained checkpoint (13 min 40 s to
+# 15 min 55 s on 2 cores for the README's three seeds). The recipe: 2 PPO epochs of 20
+# minibatches of 64 plans per 640 collected, the last 5 of 20 bridge steps tuned, and the learner
+# on both cores while the collector workers wait.
 init: runs/pretrain/checkpoints/best.pt
 out: runs/finetune
 seed: 0

@@ -14,14 +14,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from envs.seeds import seeds as seed_list
 from rl_bridge.collect import PerturbConfig, record_expert_episode
 from rl_bridge.evaluate import CheckpointPlanner
 
 SCENE_FAMILIES = ("stop-and-go", "clear", "parked")
-SCENE_EPISODES = 4  # per family: about 1,300 scenes, planned in a few seconds
+SCENE_EPISODES = 4  # per family: 872 scenes with the default families, planned in a second
 
 
 @dataclass(frozen=True)
@@ -53,8 +52,9 @@ def expert_scenes(
 class SpeedRange:
     planner: np.ndarray  # the planner's target speed in each scene [m/s]
     expert: np.ndarray
+    label: str  # the scenes'
 
-    def describe(self, label: str) -> str:
+    def describe(self) -> str:
         def span(v: np.ndarray) -> str:
             q5, q50, q95 = np.percentile(v, [5, 50, 95])
             return (
@@ -64,17 +64,14 @@ class SpeedRange:
 
         return "\n".join(
             [
-                f"target speeds of deterministic plans over {len(self.planner)} scenes ({label})",
+                f"target speeds of deterministic plans over {len(self.planner)} scenes "
+                f"({self.label})",
                 f"  planner: {span(self.planner)}",
                 f"  expert:  {span(self.expert)}",
             ]
         )
 
 
-@torch.no_grad()
-def reachable_speeds(planner: CheckpointPlanner, scenes: Scenes, batch: int = 512) -> SpeedRange:
-    plans = [
-        planner.plan_batch(scenes.observation[i : i + batch])
-        for i in range(0, len(scenes.observation), batch)
-    ]
-    return SpeedRange(np.concatenate(plans)[:, -1], scenes.expert_speed)
+def reachable_speeds(planner: CheckpointPlanner, scenes: Scenes) -> SpeedRange:
+    plans = planner.plan_batch(scenes.observation)
+    return SpeedRange(plans[:, -1], scenes.expert_speed, scenes.label)

@@ -86,8 +86,7 @@ def main() -> None:
     if args.speeds:
         if not args.checkpoint:
             raise ConfigError("--speeds needs --checkpoint")
-        scenes = expert_scenes()
-        print(reachable_speeds(CheckpointPlanner(args.checkpoint), scenes).describe(scenes.label))
+        print(reachable_speeds(CheckpointPlanner(args.checkpoint), expert_scenes()).describe())
         return
     families = [f for f in args.scenarios.split(",") if f]
     names = [s.name for s in load_families(families, "--scenarios")]

@@ -30,7 +30,7 @@ def test_stop_and_go_scenes_hold_the_expert_at_a_standstill():
     np.testing.assert_array_equal(scenes.observation, again.observation)
 
 
-def test_reachable_speeds_are_the_deterministic_plans_in_batches(tmp_path):
+def test_reachable_speeds_are_the_deterministic_plans(tmp_path):
     demos = write_dataset(tmp_path / "demos", demo_frames(), {})
     cfg = load_config(
         PretrainConfig,
@@ -40,11 +40,12 @@ def test_reachable_speeds_are_the_deterministic_plans_in_batches(tmp_path):
     checkpoint = pretrain(cfg)
     obs = np.random.default_rng(0).normal(size=(37, 11, 8)).astype(np.float32)
     scenes = Scenes(obs, np.linspace(0, 25, 37), "random")
-    found = reachable_speeds(CheckpointPlanner(checkpoint), scenes, batch=8)
+    found = reachable_speeds(CheckpointPlanner(checkpoint), scenes)
     with torch.no_grad():
         plans = load_actor(checkpoint).act(torch.as_tensor(obs), stochastic=False)["action"]
     np.testing.assert_allclose(found.planner, plans[:, -1].numpy(), atol=1e-5)
-    assert "37 scenes (random)" in found.describe(scenes.label)
+    np.testing.assert_array_equal(found.expert, scenes.expert_speed)
+    assert "37 scenes (random)" in found.describe()
 
 
 @pytest.mark.skipif(
@@ -55,5 +56,5 @@ def test_reachable_speeds_are_the_deterministic_plans_in_batches(tmp_path):
 )
 def test_default_checkpoint_plans_from_a_standstill_to_above_20_m_s():
     found = reachable_speeds(CheckpointPlanner(DEFAULT_CHECKPOINT), expert_scenes())
-    assert found.planner.min() < 1.0, found.describe("default scenes")
-    assert found.planner.max() > 20.0, found.describe("default scenes")
+    assert found.planner.min() < 1.0, found.describe()
+    assert found.planner.max() > 20.0, found.describe()
