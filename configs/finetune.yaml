@@ -1,5 +1,5 @@
-# The default PPO fine-tuning run from the default pretrained checkpoint (13 min 40 s to
-# 15 min 55 s on 2 cores for the README's three seeds). The recipe: 2 PPO epochs of 20
+# The default PPO fine-tuning run from the default pretrained checkpoint (12 min 30 s to
+# 13 min 13 s on 2 cores for the README's three seeds). The recipe: 2 PPO epochs of 20
 # minibatches of 64 plans per 640 collected, the last 5 of 20 bridge steps tuned, and the learner
 # on both cores while the collector workers wait.
 init: runs/pretrain/checkpoints/best.pt
@@ -16,7 +16,7 @@ collector:
   frames_per_batch: 640
   total_frames: 128000
 loss:
-  il_coef: 0.1        # the imitation regulariser's weight (README "Results": 1 and 0 compared)
+  il_coef: 0.3        # the imitation regulariser's weight (README "Results": 0.3 against 0.1)
 optim:
   lr_actor: 3.0e-5
   epochs: 2

@@ -23,6 +23,8 @@ finetune:
   env:                # the quickstart keeps the mixture it was measured with, before stop-and-go
     families: [oncoming, clear, parked]
     weights: [0.6, 0.2, 0.2]
+  loss:
+    il_coef: 0.1      # the weight it was measured with (the default is 0.3 since stop-and-go)
   collector:
     frames_per_batch: 640
     total_frames: 80000

@@ -32,9 +32,10 @@ class PPOLossConfig:
     clip_last: float = param(0.01, "clip range of the last transition (geometric in between)", gt=0)
     value_coef: float = param(0.5, "weight of the critic's squared error", ge=0)
     entropy_coef: float = param(0.01, "weight of the anchor distribution's entropy bonus", ge=0)
-    # 0.1: over 3 seeds the baselines sweep's best.pt scored 98.4 % mean validation success at
-    # 0.1, 94.4 % at 1 (README "Results"); 0 scored higher still and stays an option
-    il_coef: float = param(0.1, "lambda_IL: weight of the imitation loss on demonstrations", ge=0)
+    # 0.3: with stop-and-go in the demonstrations the term keeps PPO from pulling out past a
+    # standing column from too close; at 0.1 one seed in three rear-ended in 2.5 % of its
+    # stop-and-go episodes, at 0.3 none did, and at most 1 % of 200 others (README "Results")
+    il_coef: float = param(0.3, "lambda_IL: weight of the imitation loss on demonstrations", ge=0)
     normalize_advantage: bool = param(True, "z-score advantages within each minibatch")
 
 

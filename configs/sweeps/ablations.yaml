@@ -9,7 +9,7 @@
 # - the default planner driven with the classifier's 2nd, 3rd and 4th most likely anchor.
 # Only `bridge` and `full-geometric` are fine-tuned (the DPPO-style comparison: PPO on a plain
 # diffusion policy at the default budget); the rest stop after imitation.
-# The stages live with the baselines sweep's, so its bridge-il0.1 runs (the default: collection,
+# The stages live with the baselines sweep's, so its bridge-il0.3 runs (the default: collection,
 # imitation and fine-tuning per seed) serve `bridge` here, and each seed's demonstrations serve
 # every variant.
 # Cost on 2 cores, beyond what the baselines sweep ran: 7 imitation variants x 3 seeds of about

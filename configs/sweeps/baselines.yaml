@@ -1,8 +1,8 @@
 # The baselines sweep (README "Results"): the default pipeline (configs/collect.yaml,
 # pretrain.yaml, finetune.yaml: 1,000 demonstration episodes of each of clear, parked and
-# stop-and-go, 14 pretraining epochs at lr 2e-3, 128,000 fine-tuning plans), 5 fine-tuning
+# stop-and-go, 14 pretraining epochs at lr 2e-3, 128,000 fine-tuning plans), 6 fine-tuning
 # variants x 3 seeds, every run evaluated on 200 episodes per family. Each seed's demonstrations
-# and imitation planner are shared by the three bridge variants; the Gaussian ones use the same
+# and imitation planner are shared by the four bridge variants; the Gaussian ones use the same
 # demonstrations (BC, IL term) but not the planner.
 # The README's tables are this sweep on the previous defaults (clear and parked, lr 3e-4, 4
 # families evaluated): about 4 h of wall time here, timed alone (3 x (2 + 11.5) min of imitation,
@@ -13,7 +13,8 @@ out: runs/sweeps/baselines
 pipeline: null  # the defaults
 variants:
   bridge-il1: [finetune.loss.il_coef=1.0]
-  bridge-il0.1: [finetune.loss.il_coef=0.1]  # the default since this sweep
+  bridge-il0.3: [finetune.loss.il_coef=0.3]  # the default since stop-and-go (README)
+  bridge-il0.1: [finetune.loss.il_coef=0.1]  # the default of the sweep's README tables
   bridge-il0: [finetune.loss.il_coef=0.0]
   gaussian-scratch: [finetune.policy=gaussian, finetune.loss.il_coef=0.0]
   gaussian-bc: [finetune.policy=gaussian, finetune.gaussian.bc_epochs=5, finetune.loss.il_coef=1.0]
