@@ -11,6 +11,7 @@ collect:
   episodes: 400
 pretrain:
   threads: 2          # each stage runs alone here, so it may use both cores
+  ego_motion_swap: 0.0  # the quickstart was measured without it (the default is 0.3)
   optim:
     lr: 2.0e-3        # fewer updates than the default run's, so a larger step (README "The quickstart")
     epochs: 15

@@ -42,7 +42,9 @@ A_SCALE = 5.0  # [m/s^2]
 RANGE_AHEAD = 500.0  # [m]
 RANGE_BEHIND = 60.0  # [m]
 OBS_BOUND = 10.0
+EGO_SPEED = 1  # ego-row feature: speed / V_SCALE
 EGO_LATERAL = 4  # ego-row feature: lateral offset from the ego lane centre [lane widths]
+EGO_ACCEL = 7  # ego-row feature: acceleration / A_SCALE
 
 
 def encode(ego: np.ndarray, others: np.ndarray, route_left: float, time_left: float) -> np.ndarray:

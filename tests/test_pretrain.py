@@ -49,11 +49,13 @@ def test_loss_goes_down_and_checkpoint_plans(demos, tmp_path):
     assert plans.shape == (3, 21) and torch.isfinite(plans).all()
 
 
-def test_resume_continues_exactly(demos, tmp_path):
-    pretrain(_cfg(demos, tmp_path / "straight", "optim.epochs=3"))
-    pretrain(_cfg(demos, tmp_path / "cut", "optim.epochs=2"))
+@pytest.mark.parametrize("swap", [0.0, 0.5])
+def test_resume_continues_exactly(demos, tmp_path, swap):
+    extra = f"ego_motion_swap={swap}"
+    pretrain(_cfg(demos, tmp_path / "straight", "optim.epochs=3", extra))
+    pretrain(_cfg(demos, tmp_path / "cut", "optim.epochs=2", extra))
     saved = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")
-    pretrain(_cfg(demos, tmp_path / "cut", "optim.epochs=3"), resume=True)
+    pretrain(_cfg(demos, tmp_path / "cut", "optim.epochs=3", extra), resume=True)
     a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
     b = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")
     assert b.counters == a.counters

@@ -35,6 +35,7 @@ from rl_bridge.data import DemoDataset, minibatches
 from rl_bridge.errors import CheckpointError, ConfigError
 from rl_bridge.evaluate import planner_from_state
 from rl_bridge.policy import BridgePlanner, PlannerConfig, demo_target
+from rl_bridge.train.augment import swap_ego_motion
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
 
@@ -68,6 +69,13 @@ class PretrainConfig:
     )
     log_every: int = param(20, "updates between TensorBoard training scalars", ge=1)
     val_batch: int = param(1024, "validation frames per forward pass", ge=1)
+    ego_motion_swap: float = param(
+        0.3,
+        "share of training frames given another frame's ego speed and acceleration (against "
+        "copycat inertia, rl_bridge/train/augment.py); validation frames are never changed",
+        ge=0,
+        le=1,
+    )
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     optim: PretrainOptimConfig = field(default_factory=PretrainOptimConfig)
 
@@ -204,7 +212,10 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
             for i, batch in enumerate(
                 minibatches(train, cfg.optim.batch_size, torch.default_generator)
             ):
-                losses = planner.il_loss(batch["observation"], planner.target(batch))
+                obs = swap_ego_motion(
+                    batch["observation"], cfg.ego_motion_swap, torch.default_generator
+                )
+                losses = planner.il_loss(obs, planner.target(batch))
                 loss = losses["loss"]
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
