@@ -43,13 +43,15 @@ PATH_KEYS = ("out", "data", "init", "aggregate")
 RUNTIME_KEYS = ("device", "collector.backend", "collector.ray")
 SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
 # Options added after sweeps had begun (the ablations' planner variants, the evaluation's anchor
-# rank): at these defaults they are left out of a key, so the stages and evaluations run before
-# the options existed keep their keys and a sweep begun then can be finished now.
+# rank, pretraining's ego-motion swap): at these values, which are what a stage run before the
+# option existed did, they are left out of a key, so those stages and evaluations keep their keys
+# and a sweep begun then can be finished now.
 ADDED_DEFAULTS = {
     "planner.plan_space": "geometric",
     "planner.generator": "bridge",
     "planner.truncate_t": 0.05,
     "anchor_rank": 1,
+    "ego_motion_swap": 0.0,
 }
 
 

@@ -17,7 +17,7 @@ from rl_bridge.errors import ConfigError
 from rl_bridge.pipeline import run_stage
 from rl_bridge.report.curves import read_scalars
 from rl_bridge.report.sweep import aggregate_runs, bootstrap_interval, load_runs, write_sweep_report
-from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
+from rl_bridge.sweep import SweepConfig, _content, plan_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "sweeps" / "tiny.yaml"
@@ -176,3 +176,17 @@ def test_where_a_stage_runs_does_not_make_it_another_stage(tmp_path):
     ]
     assert keys[0] == keys[1]  # a run begun here can be finished on a cluster
     assert keys[0][:2] == keys[2][:2] and keys[0][2] != keys[2][2]
+
+
+def test_an_option_at_its_value_from_before_it_existed_keeps_the_stage_key(tmp_path):
+    """A pretraining run before `ego_motion_swap` existed swapped nothing, so its stage is the
+    one at 0.0 (its stored key was computed without the field); 0.3 is another stage."""
+    cfg = _cfg(tmp_path)
+    old, new = (
+        plan_sweep(replace(cfg, overrides=[*cfg.overrides, f"pretrain.ego_motion_swap={v}"]))[0]
+        for v in (0.0, 0.3)
+    )
+    assert "ego_motion_swap" not in _content(old.config.pretrain)
+    assert "ego_motion_swap" in _content(new.config.pretrain)
+    assert old.stages[0].key == new.stages[0].key  # the same demonstrations
+    assert old.stages[1].key != new.stages[1].key  # another pretraining
