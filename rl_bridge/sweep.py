@@ -35,6 +35,9 @@ from rl_bridge.pipeline import (
     stage_done,
     training_stages,
 )
+from rl_bridge.sweep_ledger import record as ledger_record
+from rl_bridge.sweep_ledger import record_path
+from rl_bridge.sweep_ledger import restore as ledger_restore
 
 # Keys that only say where a stage reads or writes, or where it runs (the Ray collector backend
 # collects the local backend's batches; a GPU learner does the same maths, up to rounding): they
@@ -88,6 +91,12 @@ class SweepConfig:
         },
     )
     ray: SweepRayConfig = field(default_factory=SweepRayConfig)
+    ledger: str | None = param(
+        None,
+        "directory of small per-run result records (rl_bridge/sweep_ledger.py), e.g. in git: a "
+        "finished run is recorded there, and a run whose record matches its keys is restored "
+        "from it instead of run (null: none; not with ray.address)",
+    )
 
 
 @dataclass(frozen=True)
@@ -272,20 +281,24 @@ def _fine_tuning_plans(stage: Stage) -> int | None:
     return int(load_checkpoint(last).counters["frames"]) if last.exists() else None
 
 
-def write_manifest(run: Run) -> None:
-    """The run's ``config.yaml`` and ``run.json`` (stages, their wall times, plans, evaluations)."""
-    times = {s.name: _stage_times(s) for s in run.stages}
+def write_manifest(run: Run, restored: dict | None = None) -> None:
+    """The run's ``config.yaml`` and ``run.json`` (stages, their wall times, plans, evaluations);
+    ``restored``: the ledger record the run was restored from, whose times and plans it keeps."""
     save_config(run.config, run.directory)
     ft = next((s for s in run.stages if s.name == "finetune"), None)
     manifest = {
         "variant": run.variant,
         "seed": run.seed,
         "stages": {s.name: {"dir": str(s.out), "key": s.key} for s in run.stages},
-        "stage_wall_s": times,
+        "stage_wall_s": {s.name: _stage_times(s) for s in run.stages},
         "finetune_plans": _fine_tuning_plans(ft) if ft else None,
         "eval": {name: str(path) for name, (_, path) in run.evals.items()},
         "done": all(path.is_file() for _, path in run.evals.values()),
     }
+    if restored is not None:
+        manifest["stage_wall_s"] = restored["stage_wall_s"]
+        manifest["finetune_plans"] = restored["finetune_plans"]
+        manifest["restored_from_ledger"] = True
     run.directory.mkdir(parents=True, exist_ok=True)
     (run.directory / "run.json").write_text(json.dumps(manifest, indent=2) + "\n")
 
@@ -307,13 +320,24 @@ def run_sweep(
     root = Path(cfg.out)
     save_config(cfg, root)
     timings = Timings(root / "timings.json")
+    ledger = Path(cfg.ledger) if cfg.ledger else None
+    restored = set()
     for i, run in enumerate(runs, 1):
+        entry = ledger_restore(run, ledger) if ledger else None
+        if entry is not None:
+            write_manifest(run, restored=entry)
+            restored.add(i)
+            log(f"[{i}/{len(runs)}] {run.label}: restored from {record_path(run, ledger)}")
+    todo = [run for i, run in enumerate(runs, 1) if i not in restored]
+    for i, run in enumerate(runs, 1):
+        if i in restored:
+            continue
         for stage in run.stages:
             if stage_done(stage.name, stage.cfg):
                 continue
             log(
                 f"[{i}/{len(runs)}] {run.label}: {stage.name} ({stage.out.name}); "
-                f"sweep ETA {timings.eta([stage for _, stage, _ in _pending(runs)])}"
+                f"sweep ETA {timings.eta([stage for _, stage, _ in _pending(todo)])}"
             )
             tick = time.monotonic()
             runner(stage.name, stage.cfg)
@@ -328,5 +352,7 @@ def run_sweep(
             evaluate_planner(spec, run.eval_cfg, path)
             timings.add("evaluate", time.monotonic() - tick)
         write_manifest(run)
+        if ledger:
+            log(f"[{i}/{len(runs)}] {run.label}: recorded in {ledger_record(run, ledger)}")
         log(f"[{i}/{len(runs)}] {run.label}: done")
     return runs

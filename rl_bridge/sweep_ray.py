@@ -124,6 +124,11 @@ def run_sweep_ray(
     ``address``: ``local`` starts a Ray on this machine; ``auto``, ``HOST:PORT`` or
     ``ray://HOST:PORT`` joins a running cluster.
     """
+    if cfg.ledger:
+        raise ConfigError(
+            "config key 'ledger': not with ray.address; run the sweep without Ray to restore "
+            "runs from a ledger or to record them in it"
+        )
     ray = import_ray("ray.address")
     runs = plan_sweep(cfg)
     root = Path(cfg.out)

@@ -13,11 +13,18 @@ import torch
 
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import load_config
-from rl_bridge.errors import ConfigError
+from rl_bridge.errors import ConfigError, UserError
 from rl_bridge.pipeline import run_stage
 from rl_bridge.report.curves import read_scalars
-from rl_bridge.report.sweep import aggregate_runs, bootstrap_interval, load_runs, write_sweep_report
+from rl_bridge.report.sweep import (
+    aggregate_runs,
+    bootstrap_interval,
+    load_runs,
+    seed_curves,
+    write_sweep_report,
+)
 from rl_bridge.sweep import SweepConfig, _content, plan_sweep, run_sweep
+from rl_bridge.sweep_ledger import record as ledger_record
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "sweeps" / "tiny.yaml"
@@ -190,3 +197,40 @@ def test_an_option_at_its_value_from_before_it_existed_keeps_the_stage_key(tmp_p
     assert "ego_motion_swap" in _content(new.config.pretrain)
     assert old.stages[0].key == new.stages[0].key  # the same demonstrations
     assert old.stages[1].key != new.stages[1].key  # another pretraining
+
+
+class StageRanError(Exception):
+    """A stage was run where none should have been."""
+
+
+def _refuse(name, stage_cfg):
+    raise StageRanError(name)
+
+
+def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
+    out, _ = sweep
+    ledger = tmp_path / "ledger"
+    for run in plan_sweep(_cfg(out)):
+        ledger_record(run, ledger)
+    assert sorted(p.relative_to(ledger).as_posix() for p in ledger.rglob("*.json")) == [
+        f"{v}/seed_{s}.json" for v in ("il0", "il1") for s in (0, 1)
+    ]
+    # a fresh directory without any stage: every run comes back from the ledger, nothing runs
+    fresh = tmp_path / "fresh"
+    run_sweep(_cfg(fresh, f"ledger={ledger}"), runner=_refuse, log=lambda line: None)
+    assert not (fresh / "stages" / "pretrain").exists()
+    old, new = load_runs(out), load_runs(fresh)
+    assert aggregate_runs(new) == aggregate_runs(old)
+    tag = "eval/success_rate_clear"
+    for variant, (steps, values) in seed_curves(old, tag).items():
+        got_steps, got_values = seed_curves(new, tag)[variant]
+        assert np.array_equal(got_steps, steps) and np.array_equal(got_values, values)
+    # a record whose keys no longer match (here fine-tuning changed) is stale: the run is redone
+    with pytest.raises(StageRanError, match="collect"):
+        stale = _cfg(tmp_path / "stale", f"ledger={ledger}")
+        stale = replace(stale, overrides=[*stale.overrides, "finetune.optim.epochs=3"])
+        run_sweep(stale, runner=_refuse, log=lambda line: None)
+    broken = ledger / "il1" / "seed_0.json"
+    broken.write_text("{")
+    with pytest.raises(UserError, match="not a readable ledger record"):
+        run_sweep(_cfg(tmp_path / "again", f"ledger={ledger}"), runner=_refuse)

@@ -27,6 +27,7 @@ from omegaconf import OmegaConf
 from envs import FAMILIES
 from rl_bridge.errors import UserError
 from rl_bridge.report.curves import read_scalars
+from rl_bridge.sweep_ledger import restored_curves
 
 RATES = ("success_rate", "collision_rate")  # episode fractions [%]: two-level bootstrap
 MEANS = ("driving_score",)  # per-episode means: seeds-only bootstrap
@@ -71,7 +72,7 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
             raise UserError(f"{manifest}: an evaluation it names is unreadable: {exc!r}") from None
         finetune = info["stages"].get("finetune")
         finetune_dir = Path(finetune["dir"]) if finetune else None
-        scalars = _finetune_scalars(finetune_dir)
+        scalars = _finetune_scalars(finetune_dir) or restored_curves(manifest.parent)
         elapsed = scalars.get("time/elapsed_s")
         runs.append(
             RunResult(
