@@ -1,5 +1,5 @@
 # The default PPO fine-tuning run from the default pretrained checkpoint (12 min 30 s to
-# 13 min 13 s on 2 cores for the README's three seeds). The recipe: 2 PPO epochs of 20
+# 13 min 34 s on 2 cores for the README's seeds). The recipe: 2 PPO epochs of 20
 # minibatches of 64 plans per 640 collected, the last 5 of 20 bridge steps tuned, and the learner
 # on both cores while the collector workers wait.
 init: runs/pretrain/checkpoints/best.pt
