@@ -14,6 +14,7 @@
 # every variant.
 # Cost on 2 cores, beyond what the baselines sweep ran: 7 imitation variants x 3 seeds of about
 # 11 min, 3 fine-tunings of about 20-25 min, 33 evaluations of 3-4 min: about 7 h, resumable.
+# ledger=docs/ledger/ablations restores the runs recorded in git and records the new ones.
 out: runs/sweeps/ablations
 stages: runs/sweeps/baselines/stages
 pipeline: null  # the defaults
