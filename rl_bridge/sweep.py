@@ -285,20 +285,22 @@ def write_manifest(run: Run, restored: dict | None = None) -> None:
     """The run's ``config.yaml`` and ``run.json`` (stages, their wall times, plans, evaluations);
     ``restored``: the ledger record the run was restored from, whose times and plans it keeps."""
     save_config(run.config, run.directory)
-    ft = next((s for s in run.stages if s.name == "finetune"), None)
+    if restored is None:
+        ft = next((s for s in run.stages if s.name == "finetune"), None)
+        wall = {s.name: _stage_times(s) for s in run.stages}
+        plans = _fine_tuning_plans(ft) if ft else None
+    else:
+        wall, plans = restored["stage_wall_s"], restored["finetune_plans"]
     manifest = {
         "variant": run.variant,
         "seed": run.seed,
         "stages": {s.name: {"dir": str(s.out), "key": s.key} for s in run.stages},
-        "stage_wall_s": {s.name: _stage_times(s) for s in run.stages},
-        "finetune_plans": _fine_tuning_plans(ft) if ft else None,
+        "stage_wall_s": wall,
+        "finetune_plans": plans,
         "eval": {name: str(path) for name, (_, path) in run.evals.items()},
         "done": all(path.is_file() for _, path in run.evals.values()),
+        "restored_from_ledger": restored is not None,
     }
-    if restored is not None:
-        manifest["stage_wall_s"] = restored["stage_wall_s"]
-        manifest["finetune_plans"] = restored["finetune_plans"]
-        manifest["restored_from_ledger"] = True
     run.directory.mkdir(parents=True, exist_ok=True)
     (run.directory / "run.json").write_text(json.dumps(manifest, indent=2) + "\n")
 
