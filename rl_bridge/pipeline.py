@@ -87,12 +87,16 @@ def evaluate_planner(spec: str, cfg: PipelineEvalConfig, path: Path) -> dict:
         factory = functools.partial(CheckpointPlanner, spec, cfg.anchor_rank)
     start = time.monotonic()
     results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
-    payload = {"planner": spec, "wall_s": time.monotonic() - start, "results": results}
+    write_json(path, {"planner": spec, "wall_s": time.monotonic() - start, "results": results})
+    return results
+
+
+def write_json(path: Path, payload: object) -> None:
+    """Write a JSON file atomically: an existing file is a finished one, never a half-written."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
     tmp.replace(path)
-    return results
 
 
 def stage_done(

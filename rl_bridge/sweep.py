@@ -301,6 +301,8 @@ def write_manifest(run: Run, restored: dict | None = None) -> None:
         "done": all(path.is_file() for _, path in run.evals.values()),
         "restored_from_ledger": restored is not None,
     }
+    if restored is not None:  # no TensorBoard logs to read them from
+        manifest["finetune_curves"] = restored["finetune_curves"]
     run.directory.mkdir(parents=True, exist_ok=True)
     (run.directory / "run.json").write_text(json.dumps(manifest, indent=2) + "\n")
 

@@ -4,9 +4,10 @@ A long sweep (the ablations: about 7 h on 2 cores) outlives the machine it began
 stages (datasets, checkpoints, TensorBoard logs) are too large to keep. The ledger keeps what the
 report needs of each finished run, one JSON per (variant, seed): its stage keys, its evaluations'
 results and its fine-tuning's validation curves and cost. A run whose record matches its stage
-and evaluation keys is restored from the ledger instead of run: its evaluations, its curves and
-its ``run.json`` are written where a finished run keeps them, so the report reads both alike. A
-record whose keys differ (a default changed since) is stale and the run is done again.
+and evaluation keys is restored from the ledger instead of run: its evaluations and its
+``run.json`` (with the curves) are written where a finished run keeps them, so the report reads
+both alike. A record whose keys differ (a default changed since) is stale and the run is done
+again.
 """
 
 from __future__ import annotations
@@ -15,17 +16,14 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from rl_bridge.errors import UserError
-from rl_bridge.report.curves import read_scalars
+from rl_bridge.pipeline import write_json
+from rl_bridge.report.sweep import finetune_curves
 
 if TYPE_CHECKING:
     from rl_bridge.sweep import Run
 
 LEDGER_VERSION = 1
-CURVES_FILE = "finetune_curves.json"  # in the run directory: the restored validation curves
-CURVE_TAGS = ("eval/", "time/elapsed_s")  # the scalars the sweep report reads
 
 
 def record_path(run: Run, ledger: Path) -> Path:
@@ -44,14 +42,7 @@ def record(run: Run, ledger: Path) -> Path:
     manifest = json.loads((run.directory / "run.json").read_text())  # written by the sweep
     evals = {name: json.loads(path.read_text()) for name, (_, path) in run.evals.items()}
     ft = next((s for s in run.stages if s.name == "finetune"), None)
-    curves = {}
-    if ft is not None and (ft.out / "tensorboard").is_dir():
-        scalars = read_scalars(ft.out / "tensorboard")
-        curves = {
-            tag: [steps.tolist(), values.tolist()]
-            for tag, (steps, values) in scalars.items()
-            if tag.startswith(CURVE_TAGS)
-        }
+    curves = finetune_curves(ft.out if ft else None)
     entry = {
         "version": LEDGER_VERSION,
         "variant": run.variant,
@@ -62,19 +53,16 @@ def record(run: Run, ledger: Path) -> Path:
         "evals": {
             n: {"results": e["results"], "wall_s": e.get("wall_s")} for n, e in evals.items()
         },
-        "finetune_curves": curves,
+        "finetune_curves": {t: [x.tolist(), y.tolist()] for t, (x, y) in curves.items()},
     }
     path = record_path(run, ledger)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(entry, indent=1) + "\n")
-    tmp.replace(path)
+    write_json(path, entry)
     return path
 
 
 def restore(run: Run, ledger: Path) -> dict | None:
-    """Write a run's evaluations and curves from its ledger record; returns the record, or None
-    when there is none or it is stale (the caller writes the run's ``run.json``)."""
+    """Write a run's evaluations from its ledger record; returns the record, or None when there
+    is none or it is stale (the caller writes the run's ``run.json``, curves included)."""
     path = record_path(run, ledger)
     if not path.is_file():
         return None
@@ -88,19 +76,5 @@ def restore(run: Run, ledger: Path) -> dict | None:
     for name, (spec, eval_path) in run.evals.items():
         if not eval_path.is_file():
             saved = entry["evals"][name]
-            payload = {"planner": spec, "wall_s": saved["wall_s"], "results": saved["results"]}
-            eval_path.parent.mkdir(parents=True, exist_ok=True)
-            eval_path.write_text(json.dumps(payload, indent=2) + "\n")
-    run.directory.mkdir(parents=True, exist_ok=True)
-    (run.directory / CURVES_FILE).write_text(json.dumps(entry["finetune_curves"]) + "\n")
+            write_json(eval_path, {"planner": spec, **saved})
     return entry
-
-
-def restored_curves(run_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The fine-tuning curves of a run restored from the ledger, as ``read_scalars`` gives them
-    ({} for a run that was not restored)."""
-    path = run_dir / CURVES_FILE
-    if not path.is_file():
-        return {}
-    curves = json.loads(path.read_text())
-    return {tag: (np.array(steps), np.array(values)) for tag, (steps, values) in curves.items()}

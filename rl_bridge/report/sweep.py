@@ -27,10 +27,10 @@ from omegaconf import OmegaConf
 from envs import FAMILIES
 from rl_bridge.errors import UserError
 from rl_bridge.report.curves import read_scalars
-from rl_bridge.sweep_ledger import restored_curves
 
 RATES = ("success_rate", "collision_rate")  # episode fractions [%]: two-level bootstrap
 MEANS = ("driving_score",)  # per-episode means: seeds-only bootstrap
+CURVE_TAGS = ("eval/", "time/elapsed_s")  # fine-tuning scalars: validation curves, wall time
 DRAWS = 10_000
 HEADERS = {
     "success_rate": "success [%]",
@@ -72,7 +72,11 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
             raise UserError(f"{manifest}: an evaluation it names is unreadable: {exc!r}") from None
         finetune = info["stages"].get("finetune")
         finetune_dir = Path(finetune["dir"]) if finetune else None
-        scalars = _finetune_scalars(finetune_dir) or restored_curves(manifest.parent)
+        # a run restored from a sweep ledger has no TensorBoard logs: its run.json holds them
+        scalars = finetune_curves(finetune_dir) or {
+            tag: (np.array(steps), np.array(values))
+            for tag, (steps, values) in info.get("finetune_curves", {}).items()
+        }
         elapsed = scalars.get("time/elapsed_s")
         runs.append(
             RunResult(
@@ -98,10 +102,13 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
     return sorted(runs, key=lambda r: (rank.get(r.variant, len(rank)), r.variant, r.seed))
 
 
-def _finetune_scalars(run_dir: Path | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def finetune_curves(run_dir: Path | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The scalars of a fine-tuning run that the sweep report reads (``CURVE_TAGS``); {} when
+    the run has no TensorBoard logs."""
     if run_dir is None or not (run_dir / "tensorboard").is_dir():
         return {}
-    return read_scalars(run_dir / "tensorboard")
+    scalars = read_scalars(run_dir / "tensorboard")
+    return {tag: v for tag, v in scalars.items() if tag.startswith(CURVE_TAGS)}
 
 
 def _cell_rng(*names: str) -> np.random.Generator:
