@@ -232,6 +232,8 @@ def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
             seed=cfg.seed,
             threads=cfg.threads,
             planner=from_dict(PlannerConfig, init.config["planner"]),
+            # the swap the planner was pretrained with (none before the option existed)
+            ego_motion_swap=init.config.get("ego_motion_swap", 0.0),
             optim=PretrainOptimConfig(
                 lr=cfg.train.lr,
                 batch_size=cfg.train.batch_size,

@@ -29,6 +29,7 @@ def demos(tmp_path_factory) -> Path:
 def planner(demos, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("pre")
     overrides = [*TINY_PLANNER, f"data={demos}", f"out={out}", "optim.epochs=1", "threads=1"]
+    overrides.append("ego_motion_swap=0.5")  # not the default: the rounds must inherit it
     return pretrain(load_config(PretrainConfig, None, overrides))
 
 
@@ -111,6 +112,7 @@ def test_rounds_aggregate_and_resume(demos, planner, tmp_path):
     cfg = load_checkpoint(out / "round_1" / "pretrain" / "checkpoints" / "last.pt").config
     assert cfg["init"] == str(out / "round_0" / "pretrain" / "checkpoints" / "best.pt")
     assert cfg["aggregate"] == [str(out / f"round_{r}" / "demos") for r in range(2)]
+    assert cfg["ego_motion_swap"] == 0.5  # the planner's own pretraining swap, not the default
     train_frames = sum(DemoDataset.load(p).frames.batch_size[0] for p in [demos, *cfg["aggregate"]])
     assert train_frames > DemoDataset.load(demos).frames.batch_size[0]
     torch.testing.assert_close(
