@@ -155,6 +155,9 @@ def test_each_variant_trains_and_round_trips_through_a_checkpoint(
     obs = random_obs(3)
     plans = CheckpointPlanner(best).plan_batch(obs.numpy())
     torch.testing.assert_close(torch.from_numpy(plans), actor.planner.plan(obs))
+    # full diffusion has no classifier to score: no accuracy rather than a 0
+    val = load_checkpoint(best, kind="pretrain").extra["val"]
+    assert ("top1" in val and "top3" in val) == (generator != "full")
 
 
 def test_planning_with_a_sub_optimal_anchor(demos, tmp_path):

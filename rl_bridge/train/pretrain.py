@@ -110,7 +110,8 @@ def _warm_start(cfg: PretrainConfig) -> BridgePlanner:
 
 @torch.no_grad()
 def validate(planner: BridgePlanner, frames: TensorDict, batch: int) -> dict[str, float]:
-    """Losses (fixed noise), classifier top-1/top-3 accuracy, plan ADE/FDE [m], speed error."""
+    """Losses (fixed noise), plan ADE/FDE [m], speed error, and the classifier's top-1/top-3
+    accuracy where there is one (full diffusion has none, and a 0 would read as a result)."""
     planner.eval()
     gen = torch.Generator().manual_seed(0)
     sums: dict[str, float] = {}
@@ -120,21 +121,22 @@ def validate(planner: BridgePlanner, frames: TensorDict, batch: int) -> dict[str
         obs, expert = part["observation"], part["expert_plan"]
         targets = planner.target(part)
         losses = planner.il_loss(obs, targets, generator=gen)
-        target = nearest_anchor(planner.normalize(targets), planner.anchors)
-        logits = planner.anchor_logits(planner.encode(obs))
-        top3 = logits.topk(min(3, logits.shape[-1]), dim=-1).indices
         plan = planner.plan(obs)
         dist = (plan[:, :-1] - expert[:, :-1]).reshape(-1, PLAN_DIM // 2, 2).norm(dim=-1)
         stats = {
             "loss": losses["loss"] * len(part),
             "loss_bridge": losses["loss_bridge"] * len(part),
             "loss_cls": losses["loss_cls"] * len(part),
-            "top1": (top3[:, 0] == target).float().sum(),
-            "top3": (top3 == target.unsqueeze(-1)).any(-1).float().sum(),
             "ade": dist.mean(-1).sum(),
             "fde": dist[:, -1].sum(),
             "speed_error": (plan[:, -1] - expert[:, -1]).abs().sum(),
         }
+        if planner.uses_anchors:
+            target = nearest_anchor(planner.normalize(targets), planner.anchors)
+            logits = planner.anchor_logits(planner.encode(obs))
+            top3 = logits.topk(min(3, logits.shape[-1]), dim=-1).indices
+            stats["top1"] = (top3[:, 0] == target).float().sum()
+            stats["top3"] = (top3 == target.unsqueeze(-1)).any(-1).float().sum()
         for k, v in stats.items():
             sums[k] = sums.get(k, 0.0) + float(v)
     planner.train()
@@ -238,11 +240,10 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
                 logger.log_scalar(f"val/{k}", v, counters["step"])
             logger.log_scalar("train/elapsed_s", time.monotonic() - start, counters["step"])
             bar.update(1)
-            bar.set_postfix(
-                val_loss=f"{metrics['loss']:.3f}",
-                top1=f"{metrics['top1']:.2f}",
-                ade=f"{metrics['ade']:.2f}",
-            )
+            shown = {"val_loss": f"{metrics['loss']:.3f}", "ade": f"{metrics['ade']:.2f}"}
+            if "top1" in metrics:
+                shown["top1"] = f"{metrics['top1']:.2f}"
+            bar.set_postfix(shown)
             if not math.isfinite(metrics["loss"]):
                 warnings.warn(
                     f"epoch {counters['epoch']}: validation loss {metrics['loss']}; the last good "
