@@ -21,6 +21,7 @@ from rl_bridge.report.sweep import (
     bootstrap_interval,
     load_runs,
     seed_curves,
+    sweep_cost_s,
     write_sweep_report,
 )
 from rl_bridge.sweep import SweepConfig, _content, plan_sweep, run_sweep
@@ -219,6 +220,10 @@ def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
     fresh = tmp_path / "fresh"
     run_sweep(_cfg(fresh, f"ledger={ledger}"), runner=_refuse, log=lambda line: None)
     assert not (fresh / "stages" / "pretrain").exists()
+    # the cost comes with the runs: every stage's own timer, each stage once
+    timed = sum(json.loads(p.read_text())["wall_s"] for p in out.glob("stages/*/*/wall_s.json"))
+    timed += sum(json.loads(p.read_text())["wall_s"] for p in out.glob("stages/eval/*.json"))
+    assert sweep_cost_s(fresh) == pytest.approx(timed) and sweep_cost_s(out) == pytest.approx(timed)
     old, new = load_runs(out), load_runs(fresh)
     assert aggregate_runs(new) == aggregate_runs(old)
     tag = "eval/success_rate_clear"

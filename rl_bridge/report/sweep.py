@@ -324,11 +324,20 @@ def plot_sweep_curves(runs: Sequence[RunResult], families: Sequence[str], path: 
 
 
 def sweep_cost_s(sweep_dir: str | Path) -> float:
-    """[s] wall time of every stage and evaluation the sweep ran, each shared one counted once."""
-    root = Path(sweep_dir) / "stages"
-    stages = sum(json.loads(p.read_text())["wall_s"] for p in root.glob("*/*/wall_s.json"))
-    evals = sum(json.loads(p.read_text()).get("wall_s") or 0.0 for p in root.glob("eval/*.json"))
-    return stages + evals
+    """[s] wall time of every stage and evaluation the sweep's runs used, each shared one counted
+    once (its longest time, where two sessions ran it). Read from the runs' ``run.json``, so
+    stages kept outside the sweep directory (``stages:``) and runs restored from a ledger count."""
+    stages: dict[tuple[str, str], float] = {}
+    evals: dict[str, float] = {}
+    for manifest in sorted(Path(sweep_dir).glob("runs/*/seed_*/run.json")):
+        info = json.loads(manifest.read_text())
+        for name, stage in info["stages"].items():
+            wall = info["stage_wall_s"].get(name) or 0.0
+            stages[name, stage["key"]] = max(wall, stages.get((name, stage["key"]), 0.0))
+        for path in map(Path, info["eval"].values()):
+            if path.is_file():
+                evals[path.name] = json.loads(path.read_text()).get("wall_s") or 0.0
+    return sum(stages.values()) + sum(evals.values())
 
 
 def _episodes_note(agg: dict) -> str:
@@ -369,9 +378,9 @@ def write_sweep_report(sweep_dir: str | Path, out_dir: str | Path | None = None)
         "",
         cost_table(agg),
         "",
-        f"The whole sweep so far: {sweep_cost_s(sweep_dir) / 3600:.2f} h of wall time on this "
-        f"machine ({os.cpu_count()} CPUs, every stage using all of them), shared stages counted "
-        "once.",
+        f"The whole sweep so far: {sweep_cost_s(sweep_dir) / 3600:.2f} h of wall time, as the "
+        f"sessions that ran its stages timed them (this machine has {os.cpu_count()} CPUs; every "
+        "stage uses all of them), shared stages counted once.",
         "",
     ]
     for planner in planners:
