@@ -12,8 +12,9 @@
 # The stages live with the baselines sweep's, so its bridge-il0.3 runs (the default: collection,
 # imitation and fine-tuning per seed) serve `bridge` here, and each seed's demonstrations serve
 # every variant.
-# Cost on 2 cores, beyond what the baselines sweep ran: 7 imitation variants x 3 seeds of about
-# 11 min, 3 fine-tunings of about 20-25 min, 33 evaluations of 3-4 min: about 7 h, resumable.
+# Cost on 2 cores, measured for seed 0: imitation 10-19 min per variant (truncated the slowest),
+# fine-tuning 14 min (bridge) and 30 min (full diffusion), evaluations 3.5-4 min: about 3.5 h per
+# seed, 10 h in all, resumable.
 # ledger=docs/ledger/ablations restores the runs recorded in git and records the new ones.
 out: runs/sweeps/ablations
 stages: runs/sweeps/baselines/stages
