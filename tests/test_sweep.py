@@ -223,8 +223,8 @@ def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
     # the cost comes with the runs: every stage's own timer, each stage once
     timed = sum(json.loads(p.read_text())["wall_s"] for p in out.glob("stages/*/*/wall_s.json"))
     timed += sum(json.loads(p.read_text())["wall_s"] for p in out.glob("stages/eval/*.json"))
-    assert sweep_cost_s(fresh) == pytest.approx(timed) and sweep_cost_s(out) == pytest.approx(timed)
     old, new = load_runs(out), load_runs(fresh)
+    assert sweep_cost_s(new) == pytest.approx(timed) and sweep_cost_s(old) == pytest.approx(timed)
     assert aggregate_runs(new) == aggregate_runs(old)
     tag = "eval/success_rate_clear"
     for variant, (steps, values) in seed_curves(old, tag).items():

@@ -13,8 +13,8 @@
 # imitation and fine-tuning per seed) serve `bridge` here, and each seed's demonstrations serve
 # every variant.
 # Cost on 2 cores, measured for seed 0: imitation 10-19 min per variant (truncated the slowest),
-# fine-tuning 14 min (bridge) and 30 min (full diffusion), evaluations 3.5-4 min: about 3.5 h per
-# seed, 10 h in all, resumable.
+# fine-tuning 14 min (bridge) and 30 min (full diffusion), evaluations 3-4 min: about 3 h per
+# seed (2.98 h for seed 0's first 10 runs), 9-10 h in all, resumable.
 # ledger=docs/ledger/ablations restores the runs recorded in git and records the new ones.
 out: runs/sweeps/ablations
 stages: runs/sweeps/baselines/stages

@@ -52,6 +52,9 @@ class RunResult:
     finetune_plans: int | None
     # the fine-tuning run's validation curves, eval/* tag -> (plans, values), read once
     curves: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict, compare=False)
+    # [s] each stage ("name/key") and evaluation (its file name) the run used: runs sharing one
+    # share its name, so a sweep's cost counts it once
+    costs: dict[str, float] = field(default_factory=dict, compare=False)
 
 
 def load_runs(sweep_dir: str | Path) -> list[RunResult]:
@@ -64,12 +67,16 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
         if not info.get("done"):
             continue
         try:
-            evals = {
-                name: json.loads(Path(path).read_text())["results"]
-                for name, path in info["eval"].items()
-            }
+            saved = {n: json.loads(Path(path).read_text()) for n, path in info["eval"].items()}
+            evals = {name: e["results"] for name, e in saved.items()}
         except (OSError, KeyError, json.JSONDecodeError) as exc:
             raise UserError(f"{manifest}: an evaluation it names is unreadable: {exc!r}") from None
+        costs = {
+            f"{name}/{stage['key']}": info["stage_wall_s"].get(name) or 0.0
+            for name, stage in info["stages"].items()
+        }
+        for name, path in info["eval"].items():
+            costs[Path(path).name] = saved[name].get("wall_s") or 0.0
         finetune = info["stages"].get("finetune")
         finetune_dir = Path(finetune["dir"]) if finetune else None
         # a run restored from a sweep ledger has no TensorBoard logs: its run.json holds them
@@ -92,6 +99,7 @@ def load_runs(sweep_dir: str | Path) -> list[RunResult]:
                 else info["stage_wall_s"].get("finetune"),
                 info.get("finetune_plans"),
                 {tag: v for tag, v in scalars.items() if tag.startswith("eval/")},
+                costs,
             )
         )
     if not runs:
@@ -323,21 +331,15 @@ def plot_sweep_curves(runs: Sequence[RunResult], families: Sequence[str], path: 
     return True
 
 
-def sweep_cost_s(sweep_dir: str | Path) -> float:
-    """[s] wall time of every stage and evaluation the sweep's runs used, each shared one counted
-    once (its longest time, where two sessions ran it). Read from the runs' ``run.json``, so
-    stages kept outside the sweep directory (``stages:``) and runs restored from a ledger count."""
-    stages: dict[tuple[str, str], float] = {}
-    evals: dict[str, float] = {}
-    for manifest in sorted(Path(sweep_dir).glob("runs/*/seed_*/run.json")):
-        info = json.loads(manifest.read_text())
-        for name, stage in info["stages"].items():
-            wall = info["stage_wall_s"].get(name) or 0.0
-            stages[name, stage["key"]] = max(wall, stages.get((name, stage["key"]), 0.0))
-        for path in map(Path, info["eval"].values()):
-            if path.is_file():
-                evals[path.name] = json.loads(path.read_text()).get("wall_s") or 0.0
-    return sum(stages.values()) + sum(evals.values())
+def sweep_cost_s(runs: Sequence[RunResult]) -> float:
+    """[s] wall time of every stage and evaluation the finished runs used, each shared one counted
+    once (its longest time, where two sessions ran it). From the runs' ``run.json``, so stages
+    kept outside the sweep directory (``stages:``) and runs restored from a ledger count."""
+    costs: dict[str, float] = {}
+    for run in runs:
+        for name, wall in run.costs.items():
+            costs[name] = max(wall, costs.get(name, 0.0))
+    return sum(costs.values())
 
 
 def _episodes_note(agg: dict) -> str:
@@ -378,7 +380,7 @@ def write_sweep_report(sweep_dir: str | Path, out_dir: str | Path | None = None)
         "",
         cost_table(agg),
         "",
-        f"The whole sweep so far: {sweep_cost_s(sweep_dir) / 3600:.2f} h of wall time, as the "
+        f"The whole sweep so far: {sweep_cost_s(runs) / 3600:.2f} h of wall time, as the "
         f"sessions that ran its stages timed them (this machine has {os.cpu_count()} CPUs; every "
         "stage uses all of them), shared stages counted once.",
         "",
