@@ -1,5 +1,5 @@
-"""Planner latency and throughput, RL collection speed and the split of a PPO iteration:
-scripts/bench.py sections.
+"""Planner latency and throughput, the imitation update per planner variant, RL collection
+speed and the split of a PPO iteration: scripts/bench.py sections.
 
 Random weights and anchors suffice: the cost of a plan does not depend on what was learned.
 """
@@ -74,6 +74,62 @@ def bench_planner(
         "batch1_ms": 1e3 * plan1,
         "batch64_plans_per_s": batch / plan_b,
         "encoder_share": encode1 / plan1,
+    }
+
+
+# The ablation sweep's generators and anchor counts (configs/sweeps/ablations.yaml), as planner
+# overrides; the first is the default, which every ratio is taken against.
+PRETRAIN_VARIANTS: dict[str, list[str]] = {
+    "bridge-K60": [],
+    "bridge-K20": ["n_anchors=20"],
+    "bridge-K120": ["n_anchors=120"],
+    "truncated-K60": ["generator=truncated", "beta_d=19.9"],
+    "full": ["generator=full", "beta_d=19.9"],
+}
+
+
+def bench_pretrain(batch: int = 256, rounds: int = 10, warmup: int = 2) -> dict[str, float]:
+    """Median milliseconds of one imitation update (loss, backward, AdamW step) at pretraining's
+    batch per planner variant, and each one's ratio to the default.
+
+    The variants take turns round by round, so a busy machine slows them alike and the ratios
+    hold; one torch thread, steadier than pretraining's two on a shared machine. The anchor
+    classifier scores every anchor as a query over the scene, so its cost grows with K, and full
+    diffusion, which has none, pays for the denoiser only.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        gen = torch.Generator().manual_seed(0)
+        updates = {}
+        for name, overrides in PRETRAIN_VARIANTS.items():
+            planner = random_planner(load_config(PlannerConfig, None, overrides)).train()
+            optimizer = torch.optim.AdamW(planner.parameters(), lr=1e-4)
+            obs = _observations(planner.cfg, batch, gen)
+            plans = torch.randn(batch, PLAN_DIM, generator=gen)
+
+            def update(planner=planner, optimizer=optimizer, obs=obs, plans=plans) -> None:
+                loss = planner.il_loss(obs, plans, normalized=True)["loss"]
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+
+            updates[name] = update
+        times: dict[str, list[float]] = {name: [] for name in updates}
+        for i in range(warmup + rounds):
+            for name, update in updates.items():
+                start = time.perf_counter()
+                update()
+                if i >= warmup:
+                    times[name].append(time.perf_counter() - start)
+    finally:
+        torch.set_num_threads(threads)
+    ms = {name: 1e3 * statistics.median(t) for name, t in times.items()}
+    default = ms[next(iter(PRETRAIN_VARIANTS))]
+    return {
+        **{f"{name}_ms": v for name, v in ms.items()},
+        **{f"{name}_vs_default": v / default for name, v in ms.items()},
+        "batch": batch,
     }
 
 

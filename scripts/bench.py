@@ -2,6 +2,7 @@
 
 python scripts/bench.py env --out bench.json        # env step: project vs stock observation
 python scripts/bench.py planner --out bench.json    # plan latency and throughput
+python scripts/bench.py pretrain --out bench.json   # imitation update per planner variant
 python scripts/bench.py finetune --out bench.json   # collection vs learner seconds per iteration
 python scripts/bench.py finetune --finetune-config my.yaml --out bench.json  # another recipe
 python scripts/bench.py collect --backend ray --out bench.json  # Ray vs local collection
@@ -17,11 +18,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from envs.benchmark import bench_env
-from rl_bridge.benchmark import bench_collect, bench_finetune, bench_planner
+from rl_bridge.benchmark import bench_collect, bench_finetune, bench_planner, bench_pretrain
 
 SECTIONS: dict[str, Callable[[], dict[str, float]]] = {
     "env": bench_env,
     "planner": bench_planner,
+    "pretrain": bench_pretrain,
     "collect": bench_collect,
     "finetune": bench_finetune,
 }
