@@ -25,6 +25,7 @@ from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.report import read_scalars
 from rl_bridge.train.collection import CollectorConfig, TrainEnvConfig, make_env, open_collector
 from rl_bridge.train.finetune import FinetuneConfig, finetune
+from rl_bridge.train.pretrain import PretrainOptimConfig
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
 
 
@@ -77,8 +78,9 @@ def bench_planner(
     }
 
 
-# The ablation sweep's generators and anchor counts (configs/sweeps/ablations.yaml), as planner
-# overrides; the first is the default, which every ratio is taken against.
+# The generators and anchor counts of the ablation sweep, as its variants' planner overrides
+# (configs/sweeps/ablations.yaml less `pretrain.planner.`; a test checks each is one of them).
+# The first is the default, which every ratio is taken against.
 PRETRAIN_VARIANTS: dict[str, list[str]] = {
     "bridge-K60": [],
     "bridge-K20": ["n_anchors=20"],
@@ -88,15 +90,18 @@ PRETRAIN_VARIANTS: dict[str, list[str]] = {
 }
 
 
-def bench_pretrain(batch: int = 256, rounds: int = 10, warmup: int = 2) -> dict[str, float]:
-    """Median milliseconds of one imitation update (loss, backward, AdamW step) at pretraining's
-    batch per planner variant, and each one's ratio to the default.
+def bench_pretrain(batch: int | None = None, rounds: int = 10, warmup: int = 2) -> dict[str, float]:
+    """Median milliseconds of one imitation update (loss, backward, AdamW step, pretraining's AdamW
+    settings) at a batch (default: pretraining's) per planner variant, and each one's ratio to
+    the default.
 
     The variants take turns round by round, so a busy machine slows them alike and the ratios
     hold; one torch thread, steadier than pretraining's two on a shared machine. The anchor
     classifier scores every anchor as a query over the scene, so its cost grows with K, and full
     diffusion, which has none, pays for the denoiser only.
     """
+    optim = PretrainOptimConfig()
+    batch = batch or optim.batch_size
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -104,7 +109,9 @@ def bench_pretrain(batch: int = 256, rounds: int = 10, warmup: int = 2) -> dict[
         updates = {}
         for name, overrides in PRETRAIN_VARIANTS.items():
             planner = random_planner(load_config(PlannerConfig, None, overrides)).train()
-            optimizer = torch.optim.AdamW(planner.parameters(), lr=1e-4)
+            optimizer = torch.optim.AdamW(
+                planner.parameters(), lr=optim.lr, weight_decay=optim.weight_decay
+            )
             obs = _observations(planner.cfg, batch, gen)
             plans = torch.randn(batch, PLAN_DIM, generator=gen)
 
