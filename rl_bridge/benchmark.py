@@ -101,7 +101,7 @@ def bench_pretrain(batch: int | None = None, rounds: int = 10, warmup: int = 2) 
     diffusion, which has none, pays for the denoiser only.
     """
     optim = PretrainOptimConfig()
-    batch = batch or optim.batch_size
+    batch = optim.batch_size if batch is None else batch
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
