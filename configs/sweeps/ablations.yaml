@@ -14,7 +14,7 @@
 # every variant.
 # Cost on 2 cores, measured for seeds 0 and 1: imitation 10-35 min per variant (more with more
 # anchors), fine-tuning 14-28 min (bridge) and 30 min (full diffusion), evaluations 1.7-4.6 min:
-# about 4 h per seed (3.63 h for seed 0's 11 runs, 3.65 h for seed 1's first 10), about 12 h in
+# about 4 h per seed (3.63 h for seed 0's 11 runs, 4.12 h for seed 1's 11), about 12 h in
 # all, resumable.
 # ledger=docs/ledger/ablations restores the runs recorded in git and records the new ones.
 out: runs/sweeps/ablations
