@@ -83,6 +83,11 @@ class SweepConfig:
         [],
         "variants whose runs end with imitation: no fine-tuning, the imitation planner evaluated",
     )
+    only: list[str] = param(
+        [],
+        "variants to run (or restore) now, the others left as they are ([]: every variant); "
+        "a run's stages and keys are the same either way",
+    )
     eval: PipelineEvalConfig = field(
         default_factory=lambda: PipelineEvalConfig(episodes=200),
         metadata={
@@ -223,14 +228,16 @@ def plan_sweep(cfg: SweepConfig) -> list[Run]:
     bad = [v for v in cfg.variants if not v or "/" in v or v.startswith(".")]
     if bad:
         raise ConfigError(f"config key 'variants': {bad} cannot name a directory")
-    unknown = [v for v in cfg.imitation_only if v not in cfg.variants]
-    if unknown:
-        raise ConfigError(
-            f"config key 'imitation_only': {unknown} are not variants; allowed: "
-            f"{', '.join(cfg.variants)}"
-        )
+    for key in ("imitation_only", "only"):
+        unknown = [v for v in getattr(cfg, key) if v not in cfg.variants]
+        if unknown:
+            raise ConfigError(
+                f"config key {key!r}: {unknown} are not variants; allowed: "
+                f"{', '.join(cfg.variants)}"
+            )
     load_families(cfg.eval.families, "eval.families")
-    return [plan_run(cfg, v, s) for v in cfg.variants for s in cfg.seeds]
+    chosen = [v for v in cfg.variants if not cfg.only or v in cfg.only]
+    return [plan_run(cfg, v, s) for v in chosen for s in cfg.seeds]
 
 
 def _pending(runs: list[Run]) -> list[tuple[Run, str, str]]:

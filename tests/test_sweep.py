@@ -160,6 +160,20 @@ def test_bad_sweeps_are_refused(tmp_path):
         plan_sweep(_cfg(tmp_path, "seeds=[1,1]"))
 
 
+def test_only_picks_variants_without_changing_their_runs(tmp_path):
+    """A sweep run in parts, one variant at a time, plans each run as the whole sweep does, so
+    its stages and ledger records are the whole sweep's."""
+    cfg = _cfg(tmp_path)
+    whole = [r for r in plan_sweep(cfg) if r.variant == "il0"]
+    part = plan_sweep(replace(cfg, only=["il0"]))
+    assert [r.label for r in part] == [r.label for r in whole] == ["il0 seed 0", "il0 seed 1"]
+    for a, b in zip(part, whole, strict=True):
+        assert [s.key for s in a.stages] == [s.key for s in b.stages]
+        assert a.evals == b.evals
+    with pytest.raises(ConfigError, match=r"'only'.*\['il2'\].*allowed: il1, il0"):
+        plan_sweep(replace(cfg, only=["il2"]))
+
+
 def test_a_seed_means_a_run(sweep, tmp_path):
     """The same fine-tuning config and seed, run again, ends with identical weights."""
     out, _ = sweep
