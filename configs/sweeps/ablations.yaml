@@ -12,10 +12,10 @@
 # The stages live with the baselines sweep's, so its bridge-il0.3 runs (the default: collection,
 # imitation and fine-tuning per seed) serve `bridge` here, and each seed's demonstrations serve
 # every variant.
-# Cost on 2 cores, measured for seeds 0 and 1: imitation 10-35 min per variant (more with more
-# anchors), fine-tuning 14-28 min (bridge) and 30 min (full diffusion), evaluations 1.7-4.6 min:
-# about 4 h per seed (3.63 h for seed 0's 11 runs, 4.12 h for seed 1's 11), about 12 h in
-# all, resumable.
+# Cost on 2 cores, measured over the 3 seeds: imitation 6-35 min per variant (more with more
+# anchors), fine-tuning 14-28 min (bridge) and 21-30 min (full diffusion), evaluations 1.7-4.6 min:
+# 3.2-4.1 h per seed (3.63, 4.12 and 3.17 h for seeds 0, 1 and 2), 10.9 h in all, resumable;
+# only=[variants] runs it in parts.
 # ledger=docs/ledger/ablations restores the runs recorded in git and records the new ones.
 out: runs/sweeps/ablations
 stages: runs/sweeps/baselines/stages
