@@ -9,8 +9,8 @@ threads: 2            # set 1 if another job shares the CPU: 2 threads on a load
 actor:
   finetune_steps: 5   # the last 5 of 20 bridge steps; a frozen pretrained copy runs the rest
 env:
-  families: [oncoming, clear, parked, stop-and-go]
-  weights: [0.5, 0.15, 0.15, 0.2]
+  families: [oncoming, abort, clear, parked, stop-and-go]
+  weights: [0.3, 0.3, 0.13, 0.13, 0.14]
 collector:
   workers: 2
   frames_per_batch: 640
@@ -26,4 +26,4 @@ optim:
 eval:
   every: 20
   episodes: 50
-  families: [oncoming, clear, parked, stop-and-go]  # oncoming-hard is held out: evaluate.py measures it
+  families: [oncoming, abort, clear, parked, stop-and-go]  # the held-out ones: evaluate.py

@@ -10,12 +10,16 @@ replans at every plan step:
   ``distance_margin`` away ``time_margin`` after its end. Leads closer together than
   ``column_gap`` are passed in one go. An overtake never starts closer than ``pull_out_gap``
   to the lead (the lane change would clip its rear): stopped that close behind a standing
-  column, the expert waits until it moves off. Oncoming traffic drives at constant speed, so
-  the prediction is close to exact; if it still turns unsafe before the ego is alongside the first
-  lead, the expert aborts and returns behind it;
+  column, the expert waits until it moves off. Nor does one start while the first lead brakes
+  harder than ``braking_lead`` (a column that is stopping): the expert follows it down. If the
+  prediction turns unsafe before the ego is alongside the first lead (oncoming drivers that
+  speed up, an episode that starts mid-manoeuvre), the expert aborts and returns behind it;
 - return: once the column is passed, back to the ego lane.
 Plans go through the same ``PlanTracker`` as every learned policy. ``plan_with_temporal`` also
-gives the plan re-timed as 10 points every 0.25 s (the temporal ablation).
+gives the plan re-timed as 10 points every 0.25 s (the temporal ablation). After each plan,
+``held_back`` says whether the oncoming-traffic check changed the decision (an overtake it would
+have started or continued was held back or aborted): demonstrations measure it, and in the
+default ones it never happens.
 
 ``ExpertConfig(check_oncoming=False)`` is the "eager" baseline (overtakes as soon as the lead is
 slower, blind to oncoming traffic) and ``allow_overtake=False`` the "keep" baseline
@@ -64,7 +68,11 @@ class ExpertConfig:
     idm_headway: float = field(default=1.2, metadata=_help("[s] IDM time headway"))
     idm_min_gap: float = field(default=6.0, metadata=_help("[m] IDM jam distance"))
     pull_out_gap: float = field(
-        default=8.0, metadata=_help("[m] start an overtake only with this bumper gap to the lead")
+        default=12.0, metadata=_help("[m] start an overtake only with this bumper gap to the lead")
+    )
+    braking_lead: float = field(
+        default=1.0,
+        metadata=_help("[m/s^2] start no overtake while the first lead brakes harder than this"),
     )
 
 
@@ -85,6 +93,7 @@ class Expert:
         self.controller = controller or ControllerConfig()
         self._road = None
         self._overtaking = False
+        self.held_back = False  # the last plan: oncoming traffic changed the decision
 
     def __call__(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
         return self.plan_with_temporal(env)[0]
@@ -100,12 +109,17 @@ class Expert:
         _, others = base.vehicle_states()
         same_dir = others[:, 2] >= 0.0
         in_lane = same_dir & (np.abs(others[:, 1] - EGO_LANE_Y) < LANE_WIDTH / 2)
-        leads = others[in_lane]
-        leads = leads[np.argsort(leads[:, 0])]
+        order = np.argsort(others[in_lane, 0])
+        leads = others[in_lane][order]
+        lead_accels = base.other_accelerations()[in_lane][order]
         oncoming = others[~same_dir]
         column = self._column(leads, pos[0])
+        not_passed = pos[0] - leads[:, 0] < L + self.config.return_gap
+        braking = bool(not_passed.any()) and (
+            lead_accels[not_passed][0] < -self.config.braking_lead
+        )
 
-        self._decide(pos, speed, v_max, column, oncoming)
+        self._decide(pos, speed, v_max, column, oncoming, braking)
         if self._overtaking:
             target_y, target_v = ONCOMING_LANE_Y, v_max
         else:
@@ -137,8 +151,10 @@ class Expert:
         v_max: float,
         column: np.ndarray,
         oncoming: np.ndarray,
+        braking: bool,
     ) -> None:
         cfg = self.config
+        self.held_back = False
         if not cfg.allow_overtake or not len(column):
             self._overtaking = False
             return
@@ -148,6 +164,7 @@ class Expert:
         if self._overtaking:
             if not safe and gap > 0.0:
                 self._overtaking = False  # abort: not alongside yet, return behind the lead
+                self.held_back = True
             return
         slower = first[2] < v_max - cfg.slower_by
         if not cfg.check_oncoming:
@@ -157,7 +174,9 @@ class Expert:
         near = gap < cfg.trigger_gap or gap / closing < cfg.trigger_time
         in_lane = pos[1] > CENTRE_LINE_Y - 1.0  # start from (about) the ego lane
         room = gap >= cfg.pull_out_gap  # closer, the lane change would clip the lead's rear
-        self._overtaking = slower and near and safe and in_lane and room
+        would_start = slower and near and in_lane and room and not braking
+        self._overtaking = would_start and safe
+        self.held_back = would_start and not safe
 
     def _manoeuvre_safe(
         self,

@@ -100,6 +100,11 @@ class ScriptedVehicle(Vehicle):
         self._direction = np.array([np.cos(heading), np.sin(heading)])
         self._velocity = speed * self._direction  # [m/s]
         self._profile, self._time = profile, 0.0
+        self._surge: tuple[float, float] | None = None  # (target speed, acceleration)
+
+    def speed_up(self, target: float, accel: float) -> None:
+        """Accelerate at ``accel`` [m/s^2] to ``target`` [m/s] and hold it (an oncoming surge)."""
+        self._surge = (target, accel)
 
     @property
     def velocity(self) -> np.ndarray:
@@ -114,6 +119,14 @@ class ScriptedVehicle(Vehicle):
             self.position = self.position + 0.5 * (v0 + v1) * dt * self._direction
             self._time += dt
             self.speed, self._velocity = v1, v1 * self._direction
+            self.action["acceleration"] = (v1 - v0) / dt
+        elif self._surge is not None:
+            target, accel = self._surge
+            v0 = self.speed
+            v1 = min(v0 + accel * dt, target)
+            self.position = self.position + 0.5 * (v0 + v1) * dt * self._direction
+            self.speed, self._velocity = v1, v1 * self._direction
+            self.action["acceleration"] = (v1 - v0) / dt
         else:
             self.position = self.position + self._velocity * dt
         self.impact = None
@@ -311,6 +324,12 @@ class OvertakingEnv(AbstractEnv):
         self._n_leads = len(self._others)  # the leads, then the oncoming vehicles
         self._others.extend(oncoming)
         self.road.vehicles.extend(self._others)
+        # drawn last too, so a family without a surge or a pull-out draws what it always drew
+        self._surge_speed = rng.uniform(*cfg.oncoming_surge) if cfg.oncoming_surge[1] > 0 else 0.0
+        self._surged = False
+        if cfg.ego_pull_out[1] > 0 or cfg.ego_pull_out_heading[1] > 0:
+            ego.position[1] -= rng.uniform(*cfg.ego_pull_out)  # left is -y in the world
+            ego.heading -= rng.uniform(*cfg.ego_pull_out_heading)
 
     def _stop_profile(self, rng: np.random.Generator, speed: float) -> StopProfile:
         """The column's stop (every lead brakes at once, so the column keeps its spacing)."""
@@ -327,8 +346,21 @@ class OvertakingEnv(AbstractEnv):
 
     def _simulate(self, action: np.ndarray | None = None) -> None:
         self._vary_lead_speed()
+        self._start_surge()
         super()._simulate(action)
         self._update_episode()
+
+    def _start_surge(self) -> None:
+        """``oncoming_surge``: once the ego pulls out past the trigger, every oncoming vehicle
+        speeds up by the episode's surge (once per episode)."""
+        if self._surged or self._surge_speed <= 0:
+            return
+        offset = EGO_LANE_Y - float(self.vehicle.position[1])  # [m] left of the lane centre
+        if offset < self.scenario.oncoming_surge_trigger:
+            return
+        self._surged = True
+        for vehicle in self._others[self._n_leads :]:
+            vehicle.speed_up(vehicle.speed + self._surge_speed, self.scenario.oncoming_surge_accel)
 
     def _vary_lead_speed(self) -> None:
         """IDM leads with a ``lead_speed_period``: the first lead's desired speed is redrawn
@@ -470,3 +502,8 @@ class OvertakingEnv(AbstractEnv):
             [(*v.position, *v.velocity, v.heading) for v in self._others], dtype=np.float64
         )
         return ego_state, others
+
+    def other_accelerations(self) -> np.ndarray:
+        """(M,) [m/s^2] each other vehicle's acceleration over the last step, rows as in
+        ``vehicle_states`` (privileged: the observation has no accelerations of others)."""
+        return np.array([v.action["acceleration"] for v in self._others], dtype=np.float64)

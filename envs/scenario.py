@@ -116,6 +116,17 @@ class ScenarioConfig:
     ego_heading_error: float = field(
         default=0.0, metadata=_help("[rad] max |initial heading error| (timing perturbation)")
     )
+    ego_pull_out: tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata=_help(
+            "[m] the ego starts this far left of its lane centre, an overtake already begun "
+            "(0: in its lane; 2: on the centre line; 4: in the oncoming lane)"
+        ),
+    )
+    ego_pull_out_heading: tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata=_help("[rad] with ego_pull_out: the ego's initial heading towards the left"),
+    )
     lead_count: tuple[int, int] = field(default=(1, 2), metadata=_help("slow/parked leads"))
     lead_speed: tuple[float, float] = field(
         default=(6.0, 10.0), metadata=_help("[m/s] speed shared by the lead column (0: parked)")
@@ -157,6 +168,23 @@ class ScenarioConfig:
     )
     lead_start_accel: float = field(
         default=1.5, metadata=_help("[m/s^2] lead_stop: its acceleration back to lead_speed")
+    )
+    oncoming_surge: tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata=_help(
+            "[m/s] speed every oncoming vehicle adds once the ego pulls out (0: none); the "
+            "expert's constant-speed prediction turns unsafe mid-manoeuvre"
+        ),
+    )
+    oncoming_surge_accel: float = field(
+        default=4.0, metadata=_help("[m/s^2] oncoming_surge: the oncoming vehicles' acceleration")
+    )
+    oncoming_surge_trigger: float = field(
+        default=2.0,
+        metadata=_help(
+            "[m] oncoming_surge: starts once the ego's centre is this far left of its lane "
+            "centre (2: on the centre line)"
+        ),
     )
     traffic: TrafficConfig = field(
         default_factory=TrafficConfig, metadata=_help("driver models of leads and oncoming")
@@ -214,6 +242,18 @@ def validate(cfg: ScenarioConfig) -> None:
         for name in ("lead_stop_decel", "lead_start_accel"):
             if not getattr(cfg, name) > 0:
                 raise ScenarioError(f"field '{name}': must be positive, got {getattr(cfg, name)}")
+    if cfg.oncoming_surge[1] > 0:
+        if cfg.traffic.oncoming != "scripted":
+            raise ScenarioError("field 'oncoming_surge': surging drivers are scripted")
+        if not cfg.oncoming_surge_accel > 0:
+            raise ScenarioError(
+                f"field 'oncoming_surge_accel': must be positive, got {cfg.oncoming_surge_accel}"
+            )
+        if not 0 < cfg.oncoming_surge_trigger <= LANE_WIDTH:
+            raise ScenarioError(
+                "field 'oncoming_surge_trigger': must be in (0, 4] m (from the ego lane centre "
+                f"to the oncoming lane centre), got {cfg.oncoming_surge_trigger}"
+            )
     if cfg.lead_count[0] < 1:
         raise ScenarioError("field 'lead_count': low must be >= 1, every family has a lead")
     if cfg.lead_spacing[0] < 2 * VEHICLE_LENGTH:
@@ -242,6 +282,13 @@ def validate(cfg: ScenarioConfig) -> None:
         )
     if math.isnan(cfg.ego_lateral_offset) or cfg.ego_lateral_offset > LANE_WIDTH / 2:
         raise ScenarioError("field 'ego_lateral_offset': must stay inside the ego lane (<= 2 m)")
+    if cfg.ego_lateral_offset + cfg.ego_pull_out[1] > LANE_WIDTH:
+        raise ScenarioError(
+            "field 'ego_pull_out': high plus ego_lateral_offset must stay on the road, at most "
+            f"the oncoming lane's centre (<= {LANE_WIDTH:.0f} m)"
+        )
+    if cfg.ego_pull_out_heading[1] > 0.5:
+        raise ScenarioError("field 'ego_pull_out_heading': high must be <= 0.5 rad")
 
 
 def _is_path(spec: str | Path) -> bool:

@@ -100,8 +100,9 @@ def perturb_plan(plan: np.ndarray, rng: np.random.Generator, cfg: PerturbConfig)
 def record_expert_episode(
     family: str, seed: int, control_steps: int = 5, perturb: PerturbConfig | None = None
 ) -> dict[str, np.ndarray | bool]:
-    """One expert episode -> its frames and whether it succeeded (one env per family and
-    process, kept for the next episode)."""
+    """One expert episode -> its frames, whether it succeeded, and at how many of its plans
+    oncoming traffic held the expert back (one env per family and process, kept for the next
+    episode)."""
     perturb = PerturbConfig() if perturb is None else perturb
     rng = np.random.default_rng([seed, 1])
     env = _ENVS.get((family, control_steps))
@@ -110,9 +111,11 @@ def record_expert_episode(
     expert = Expert()
     obs, info = env.reset(seed=seed)
     observations, plans, temporals = [], [], []
+    held_back = 0
     done = False
     while not done:
         plan, temporal = expert.plan_with_temporal(env)
+        held_back += expert.held_back
         observations.append(obs)
         plans.append(plan)
         temporals.append(temporal)
@@ -125,6 +128,7 @@ def record_expert_episode(
         "expert_plan": np.stack(plans).astype(np.float32),
         "temporal": np.stack(temporals).astype(np.float32),
         "success": bool(info["success"]),
+        "held_back": held_back,
     }
 
 
@@ -224,6 +228,7 @@ def collect_demos(cfg: CollectConfig) -> Path:
     ]
     frames = FrameBuilder(cfg.filter, np.random.default_rng(cfg.seed))
     successes = dict.fromkeys(cfg.families, 0)
+    plans, held_back = dict.fromkeys(cfg.families, 0), dict.fromkeys(cfg.families, 0)
     with mp.get_context("spawn").Pool(cfg.workers) as pool:
         episodes = pool.imap(_record_episode, tasks, chunksize=4)
         for task, ep in tqdm(
@@ -231,6 +236,8 @@ def collect_demos(cfg: CollectConfig) -> Path:
         ):
             family, seed = task[:2]
             successes[family] += ep["success"]
+            plans[family] += len(ep["expert_plan"])
+            held_back[family] += ep["held_back"]
             frames.add(ep, family, seed)
     totals = frames.stats
     meta = {
@@ -240,11 +247,20 @@ def collect_demos(cfg: CollectConfig) -> Path:
         "seeds": [seeds[0], seeds[-1]],
         "filter": {**asdict(totals), "kept": totals.kept},
         "expert_success": {f: successes[f] / cfg.episodes for f in cfg.families},
+        # plans at which the oncoming-traffic check held back or aborted an overtake the expert
+        # would otherwise have started or continued: 0 in demonstrations that never wait for it
+        "oncoming_decision_share": {f: held_back[f] / plans[f] for f in cfg.families},
     }
     write_dataset(out, frames.build(), meta)
     print(
         f"demos: {len(tasks)} episodes, {totals.frames} frames, kept {totals.kept} "
         f"({totals.kept_changed} changed + {totals.kept_random} random); expert success "
         + ", ".join(f"{f} {100 * s / cfg.episodes:.1f}%" for f, s in successes.items())
+    )
+    print(
+        "demos: plans at which oncoming traffic changed the expert's decision: "
+        + ", ".join(
+            f"{f} {100 * share:.1f}%" for f, share in meta["oncoming_decision_share"].items()
+        )
     )
     return out

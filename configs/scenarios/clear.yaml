@@ -1,7 +1,8 @@
-# clear (in-distribution): one or two slow leads and at most two oncoming vehicles, far apart; the
-# expert overtakes at once, or, when a single oncoming vehicle would meet the manoeuvre, follows the
-# lead (IDM) until it has passed. That car-following is what gives the demonstrations (and so the
-# anchors) plans at a slow lead's speed; waiting through a platoon stays out of distribution.
+# clear (in distribution): one or two slow leads and at most two oncoming vehicles that meet the
+# ego long after its overtake, so the expert overtakes as soon as it is near and oncoming traffic
+# never changes its decision (collect_demos.py reports 0.0 % held back). Waiting for oncoming
+# traffic and aborting stay out of distribution (oncoming, abort). Until issue 35 the first
+# oncoming vehicle met the ego after 6-25 s, and the expert waited for it in a third of episodes.
 name: clear
 role: demo
 route_length: 800.0
@@ -14,5 +15,5 @@ lead_gap: [60.0, 100.0]
 lead_spacing: [12.0, 20.0]
 oncoming_count: [0, 2]
 oncoming_speed: [15.0, 25.0]
-oncoming_first_meet: [6.0, 25.0]
+oncoming_first_meet: [28.0, 40.0]
 oncoming_gap: [100.0, 300.0]
