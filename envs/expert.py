@@ -101,9 +101,10 @@ class Expert:
     def plan_with_temporal(self, env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
         """-> plan (21,) and the same plan as temporal waypoints (10, 2), both float32."""
         base = _base_env(env)
-        if base.road is not self._road:  # a new episode
-            self._road, self._overtaking = base.road, False
         ego = base.vehicle
+        if base.road is not self._road:  # a new episode; one that starts out in the oncoming
+            self._road = base.road  # lane starts mid-overtake (committed, so it may abort)
+            self._overtaking = bool(ego.position[1] < CENTRE_LINE_Y)
         pos, heading, speed = ego.position, float(ego.heading), float(ego.speed)
         v_max = base.scenario.speed_limit
         _, others = base.vehicle_states()

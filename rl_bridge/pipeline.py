@@ -54,6 +54,9 @@ class PipelineConfig:
     dagger: DaggerConfig = field(default_factory=lambda: DaggerConfig(rounds=0))
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     eval: PipelineEvalConfig = field(default_factory=PipelineEvalConfig)
+    gif_family: str = param(
+        "abort", "family of the report's episode GIF (a name or a scenario YAML path)"
+    )
 
 
 def stage_configs(
@@ -148,6 +151,7 @@ def training_stages(
 def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     """Run or continue every stage; returns {planner: {family: metrics}} of the evaluation."""
     load_families(cfg.eval.families, "eval.families")
+    load_families([cfg.gif_family], "gif_family")
     run = Path(cfg.out)
     save_config(cfg, run)
     stages = stage_configs(cfg)
@@ -179,6 +183,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
         run / "report",
         [load_result(eval_dir / f"{name}.json") for name in planners],
         runs=[pre_cfg.out, ft_cfg.out],
+        gif_family=cfg.gif_family,
     )
     timings["report"] = time.monotonic() - timings["report"]
     (run / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")

@@ -73,3 +73,46 @@ def test_the_expert_waits_behind_a_standing_column_it_cannot_pull_out_past():
     """Seed 1000063: stopped 4.4 m behind the column, a lane change would clip its rear."""
     m = run_episode(make_plan_env("stop-and-go"), Expert(), 1000063, "stop-and-go")
     assert m.success, m
+
+
+@pytest.mark.parametrize("family", ["clear", "parked", "stop-and-go"])
+def test_oncoming_traffic_never_changes_a_demonstration(family):
+    """The demo families' oncoming vehicles meet the ego long after its manoeuvre."""
+    env, expert = make_plan_env(family), Expert()
+    for seed in seeds("demo", 3):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            plan = expert(None, env)
+            assert not expert.held_back
+            _, _, terminated, truncated, _ = env.step(plan)
+            done = terminated or truncated
+
+
+@pytest.mark.parametrize("family", ["abort", "abort-hard"])
+def test_abort_starts_mid_overtake_the_expert_aborts_and_eager_collides(family):
+    seed = seeds("eval", 1)[0]
+    env, expert = make_plan_env(family), Expert()
+    obs, _ = env.reset(seed=seed)
+    assert obs[0, 4] > 0.2  # the ego starts out of its lane (lateral offset in lane widths)
+    plan = expert(None, env)
+    assert expert.held_back and plan[-1] < env.unwrapped.vehicle.speed  # brakes and returns
+    assert run_episode(env, Expert(), seed, family).success
+    eager = run_episode(make_plan_env(family), eager_planner(), seed, family)
+    assert eager.collided and eager.collision_kind == "head_on"
+
+
+def test_the_expert_starts_no_overtake_while_the_column_brakes():
+    """stop-and-go: the column brakes while the ego closes in; the expert follows it down."""
+    env, expert = make_plan_env("stop-and-go"), Expert()
+    for seed in seeds("eval", 4):
+        env.reset(seed=seed)
+        base, done = env.unwrapped, False
+        while not done:
+            braking = base.other_accelerations()[0] < -expert.config.braking_lead
+            was = expert._overtaking
+            plan = expert(None, env)
+            if braking and not was:
+                assert not expert._overtaking
+            _, _, terminated, truncated, _ = env.step(plan)
+            done = terminated or truncated

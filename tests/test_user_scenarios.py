@@ -15,6 +15,7 @@ from envs.expert import Expert
 from envs.mixture import FamilyMixEnv
 from envs.overtaking import OvertakingEnv, ReactiveVehicle, ScriptedVehicle
 from envs.scenario import (
+    EGO_LANE_Y,
     FAMILIES,
     ScenarioError,
     TrafficConfig,
@@ -22,6 +23,7 @@ from envs.scenario import (
     family_name,
     load_scenario,
 )
+from envs.seeds import seeds
 from envs.wrappers import PlanEnv
 from rl_bridge.data import DemoDataset
 from rl_bridge.errors import ConfigError
@@ -51,9 +53,11 @@ def _write(directory: Path, name: str, text: str) -> Path:
 
 
 def test_the_built_in_families_are_discovered_in_role_order():
-    assert FAMILIES == ("clear", "parked", "stop-and-go", "oncoming", "oncoming-hard")
+    assert FAMILIES == (
+        "clear", "parked", "stop-and-go", "abort", "oncoming", "abort-hard", "oncoming-hard"
+    )  # fmt: skip
     roles = [load_scenario(f).role for f in FAMILIES]
-    assert roles == ["demo", "demo", "demo", "train", "held_out"]
+    assert roles == ["demo", "demo", "demo", "train", "train", "held_out", "held_out"]
 
 
 def test_discovery_lists_any_yaml_by_role_then_name(tmp_path):
@@ -86,6 +90,11 @@ def test_a_family_by_path_is_named_by_its_file(tmp_path):
         ("lead_stop: true\ntraffic:\n  leads: idm\n", "lead_stop"),  # a stop is scripted
         ("lead_stop: true\nlead_stop_decel: 0.0\n", "lead_stop_decel"),
         ("lead_stop: true\nlead_stop_at: [9.0, 3.0]\n", "lead_stop_at"),
+        ("oncoming_surge: [5.0, 8.0]\ntraffic:\n  oncoming: idm\n", "oncoming_surge"),
+        ("oncoming_surge: [5.0, 8.0]\noncoming_surge_accel: 0.0\n", "oncoming_surge_accel"),
+        ("oncoming_surge: [5.0, 8.0]\noncoming_surge_trigger: 6.0\n", "oncoming_surge_trigger"),
+        ("ego_pull_out: [3.0, 5.0]\n", "ego_pull_out"),  # off the road
+        ("ego_pull_out_heading: [0.2, 0.9]\n", "ego_pull_out_heading"),
     ],
 )
 def test_a_bad_yaml_fails_in_one_line_naming_file_and_field(tmp_path, text, field):
@@ -232,3 +241,33 @@ def test_a_family_by_path_is_collected_fine_tuned_and_evaluated(tmp_path):
          "--episodes", "2", "--out", str(out), "--no-report")  # fmt: skip
     results = json.loads(out.read_text())["results"]
     assert list(results) == ["my-road"] and results["my-road"]["episodes"] == 2
+
+
+def test_oncoming_drivers_surge_once_the_ego_pulls_out():
+    """abort-hard's surge: no change while the ego keeps its lane; once its centre crosses the
+    trigger, every oncoming vehicle speeds up by the episode's surge and holds it."""
+    scenario = replace(
+        load_scenario("abort-hard"), ego_pull_out=(0.0, 0.0), ego_pull_out_heading=(0.0, 0.0)
+    )
+    env = OvertakingEnv(scenario)
+    seed = seeds("eval", 1)[0]
+    kept = _drive(env, seed, 20, 0.0)
+    assert kept[-1][env._n_leads :] == kept[0][env._n_leads :]  # constant speed in its lane
+    first = kept[0][env._n_leads :]
+    env.reset(seed=seed)
+    for step in range(50):  # steer left into the oncoming lane, then straight on
+        env.step(np.array([0.0, -0.3 if step < 6 else 0.0]))
+    assert env._surged
+    grown = np.array([v.speed for v in env.others[env._n_leads :]]) - np.array(first)
+    assert grown == pytest.approx(np.full_like(grown, env._surge_speed), abs=1e-6)
+    assert 5.0 <= env._surge_speed <= 10.0
+
+
+def test_a_pull_out_start_puts_the_ego_left_of_its_lane_heading_out():
+    env = OvertakingEnv("abort-hard")
+    cfg = env.scenario
+    for seed in seeds("eval", 5):
+        env.reset(seed=seed)
+        offset = EGO_LANE_Y - env.vehicle.position[1]
+        assert cfg.ego_pull_out[0] <= offset <= cfg.ego_pull_out[1]
+        assert -cfg.ego_pull_out_heading[1] <= env.vehicle.heading <= -cfg.ego_pull_out_heading[0]

@@ -47,3 +47,4 @@ finetune:
 eval:
   episodes: 1
   families: [clear, oncoming]
+gif_family: oncoming

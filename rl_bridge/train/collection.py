@@ -45,10 +45,10 @@ class CollectorError(UserError):
 @dataclass
 class TrainEnvConfig:
     families: list[str] = param(
-        ["oncoming", "clear", "parked", "stop-and-go"],
+        ["oncoming", "abort", "clear", "parked", "stop-and-go"],
         "training families, names or YAML paths (no held_out)",
     )
-    weights: list[float] = param([0.5, 0.15, 0.15, 0.2], "share of episodes of each family")
+    weights: list[float] = param([0.3, 0.3, 0.13, 0.13, 0.14], "share of episodes of each family")
     reward: dict[str, float] = param(
         {}, "reward weights overriding every training family's (env.reward.collision=-20)"
     )

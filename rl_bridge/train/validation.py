@@ -30,7 +30,7 @@ class EvalConfig:
     every: int = param(20, "PPO iterations between evaluations (and at the end)", ge=1)
     episodes: int = param(50, "evaluation episodes per family", ge=1)
     families: list[str] = param(
-        ["oncoming", "clear", "parked", "stop-and-go"],
+        ["oncoming", "abort", "clear", "parked", "stop-and-go"],
         "families evaluated during training (names or YAML paths; held-out ones are left to "
         "evaluate.py, and only training families choose best.pt)",
     )
