@@ -66,12 +66,12 @@ class ExpertConfig:
     idm_accel: float = field(default=2.0, metadata=_help("[m/s^2] IDM maximum acceleration"))
     idm_brake: float = field(default=3.0, metadata=_help("[m/s^2] IDM comfortable braking"))
     idm_headway: float = field(default=1.2, metadata=_help("[s] IDM time headway"))
-    idm_min_gap: float = field(default=6.0, metadata=_help("[m] IDM jam distance"))
+    idm_min_gap: float = field(default=18.0, metadata=_help("[m] IDM jam distance"))
     pull_out_gap: float = field(
         default=12.0, metadata=_help("[m] start an overtake only with this bumper gap to the lead")
     )
     braking_lead: float = field(
-        default=1.0,
+        default=0.5,
         metadata=_help("[m/s^2] start no overtake while the first lead brakes harder than this"),
     )
 

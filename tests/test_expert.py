@@ -8,7 +8,7 @@ from envs.expert import Expert
 from envs.overtaking import StopProfile
 from envs.plan import N_TEMPORAL, TEMPORAL_DT
 from envs.rollout import run_episode
-from envs.scenario import FAMILIES
+from envs.scenario import FAMILIES, VEHICLE_LENGTH
 from envs.seeds import seeds
 from envs.wrappers import make_plan_env
 
@@ -69,10 +69,24 @@ def test_a_stopping_column_brakes_stands_and_moves_off():
     assert {v.speed for v in base._others[: base._n_leads]} == {lead.speed}  # one column
 
 
-def test_the_expert_waits_behind_a_standing_column_it_cannot_pull_out_past():
-    """Seed 1000063: stopped 4.4 m behind the column, a lane change would clip its rear."""
-    m = run_episode(make_plan_env("stop-and-go"), Expert(), 1000063, "stop-and-go")
-    assert m.success, m
+def test_the_expert_pulls_out_only_with_room_behind_the_lead():
+    """stop-and-go: it stops far enough behind a standing column (IDM jam distance) to pass it
+    at once, and never starts a lane change closer than pull_out_gap to the lead."""
+    env, expert = make_plan_env("stop-and-go"), Expert()
+    cfg = expert.config
+    assert cfg.idm_min_gap > cfg.pull_out_gap
+    for seed in seeds("eval", 3):
+        env.reset(seed=seed)
+        base, done = env.unwrapped, False
+        while not done:
+            was = expert._overtaking
+            plan = expert(None, env)
+            if expert._overtaking and not was:
+                ego, lead = base.vehicle, base.others[0]
+                assert lead.position[0] - ego.position[0] - VEHICLE_LENGTH >= cfg.pull_out_gap
+            _, _, terminated, truncated, info = env.step(plan)
+            done = terminated or truncated
+        assert info["success"]
 
 
 @pytest.mark.parametrize("family", ["clear", "parked", "stop-and-go"])
