@@ -1,7 +1,9 @@
-# The default PPO fine-tuning run from the default pretrained checkpoint (12 min 30 s to
-# 13 min 34 s on 2 cores for the README's seeds). The recipe: 2 PPO epochs of 20
-# minibatches of 64 plans per 640 collected, the last 5 of 20 bridge steps tuned, and the learner
-# on both cores while the collector workers wait.
+# The default PPO fine-tuning run from the default pretrained checkpoint (12.5-13.5 min on 2
+# cores on the first benchmark; docs/history.md). The recipe: 2 PPO epochs of 20 minibatches of
+# 64 plans per 640 collected, the last 5 of 20 bridge steps tuned, and the learner on both cores
+# while the collector workers wait. The mixture trains the two behaviours no demonstration shows
+# (oncoming, abort: 0.3 each) beside the demo families; it is not yet re-chosen on validation
+# seeds for this benchmark (README "Results").
 init: runs/pretrain/checkpoints/best.pt
 out: runs/finetune
 seed: 0
@@ -16,7 +18,7 @@ collector:
   frames_per_batch: 640
   total_frames: 128000
 loss:
-  il_coef: 0.3        # the imitation regulariser's weight (README "Results": 0.3 against 0.1)
+  il_coef: 0.3        # the imitation regulariser's weight (docs/history.md: 0.3 against 0.1)
 optim:
   lr_actor: 3.0e-5
   epochs: 2
