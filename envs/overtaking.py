@@ -11,11 +11,9 @@ Action: highway-env ``ContinuousAction`` [acceleration, steering] in [-1, 1]^2 (
 Observation: ``envs.observation`` tokens (11, 8) by default; ``observation={"type": "Kinematics"}``
 gives highway-env's stock observation of the same scene (for benchmarks).
 
-Other vehicles follow the scenario's ``traffic`` models. ``scripted`` (the four families): constant
-speed along their lane, leads do not react to the ego and oncoming drivers do not brake for it, so a
-blind overtake into an oncoming gap that is too short ends in a head-on collision. ``idm``:
-highway-env's ``IDMVehicle`` on its lane, braking for whatever is ahead in it (the ego included).
-Their collisions are only checked against the ego.
+Other vehicles follow the scenario's ``traffic`` models (``envs.traffic``): ``scripted`` (every
+built-in family) do not react to the ego, so a blind overtake into an oncoming gap that is too
+short ends head-on; ``idm`` brake for whatever is ahead in their lane, the ego included.
 
 Info keys added per control step: success, collided, collision_kind (0 none, else 1 + its index
 in ``metrics.COLLISION_KINDS``), offroad, timeout, route_completion [%],
@@ -25,15 +23,12 @@ in_oncoming_lane, family_id (index in ``FAMILIES``, -1 for a family given by pat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.action import action_factory
 from highway_env.envs.common.observation import observation_factory
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
-from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
@@ -57,106 +52,12 @@ from envs.scenario import (
     ScenarioConfig,
     load_scenario,
 )
+from envs.traffic import ReactiveVehicle, StopProfile, traffic_vehicle
 
 TOKEN_OBSERVATION = "RLBridgeTokens"
 CONTROL_FREQUENCY = 10  # [Hz]
 JERK_SCALE = 8.37  # [m/s^3] reward normalisation, the comfort bound
 VEHICLE_WIDTH = 2.0  # [m] highway-env's Vehicle.WIDTH
-
-
-@dataclass(frozen=True)
-class StopProfile:
-    """A cruise at ``speed`` that brakes to a standstill at ``at`` [s], stands ``duration`` [s]
-    and moves off again: speed(t) [m/s], piecewise linear in t (decel, accel [m/s^2])."""
-
-    speed: float
-    at: float
-    duration: float
-    decel: float
-    accel: float
-
-    def __call__(self, t: float) -> float:
-        stopped = self.at + self.speed / self.decel
-        moving = stopped + self.duration
-        if t < stopped:
-            return max(self.speed - self.decel * max(t - self.at, 0.0), 0.0)
-        return min(self.accel * max(t - moving, 0.0), self.speed)
-
-
-class ScriptedVehicle(Vehicle):
-    """A vehicle along its heading at constant speed, or at the speed of a ``StopProfile``: no
-    decisions, no lane lookup per step."""
-
-    def __init__(
-        self,
-        road: Road,
-        position: np.ndarray,
-        heading: float,
-        speed: float,
-        profile: StopProfile | None = None,
-    ) -> None:
-        super().__init__(road, position, heading, speed)
-        self.check_collisions = False  # only pairs with the ego are checked
-        self._direction = np.array([np.cos(heading), np.sin(heading)])
-        self._velocity = speed * self._direction  # [m/s]
-        self._profile, self._time = profile, 0.0
-        self._surge: tuple[float, float] | None = None  # (target speed, acceleration)
-
-    def speed_up(self, target: float, accel: float) -> None:
-        """Accelerate at ``accel`` [m/s^2] to ``target`` [m/s] and hold it (an oncoming surge)."""
-        self._surge = (target, accel)
-
-    @property
-    def velocity(self) -> np.ndarray:
-        return self._velocity
-
-    def act(self, action: dict | str | None = None) -> None:
-        """Scripted: ignores actions."""
-
-    def step(self, dt: float) -> None:
-        if self._profile is not None:  # trapezoid: exact within a ramp, close across a kink
-            v0, v1 = self.speed, self._profile(self._time + dt)
-            self.position = self.position + 0.5 * (v0 + v1) * dt * self._direction
-            self._time += dt
-            self.speed, self._velocity = v1, v1 * self._direction
-            self.action["acceleration"] = (v1 - v0) / dt
-        elif self._surge is not None:
-            target, accel = self._surge
-            v0 = self.speed
-            v1 = min(v0 + accel * dt, target)
-            self.position = self.position + 0.5 * (v0 + v1) * dt * self._direction
-            self.speed, self._velocity = v1, v1 * self._direction
-            self.action["acceleration"] = (v1 - v0) / dt
-        else:
-            self.position = self.position + self._velocity * dt
-        self.impact = None
-
-
-class ReactiveVehicle(IDMVehicle):
-    """highway-env's IDM driver held to its lane: no lane changes, no turn at the road's end."""
-
-    def __init__(self, road: Road, position: np.ndarray, heading: float, speed: float) -> None:
-        super().__init__(
-            road, position, heading, speed, target_speed=speed, enable_lane_change=False
-        )
-        self.check_collisions = False  # only pairs with the ego are checked
-
-    def follow_road(self) -> None:
-        """Keeps its lane past the road's end (highway-env would route it into a U-turn)."""
-
-
-def _traffic_vehicle(
-    model: str,
-    road: Road,
-    position: np.ndarray,
-    heading: float,
-    speed: float,
-    profile: StopProfile | None = None,
-) -> Vehicle:
-    """A vehicle of the traffic model; a stop profile is scripted (``validate`` refuses idm)."""
-    if model == "idm":
-        return ReactiveVehicle(road, position, heading, speed)
-    return ScriptedVehicle(road, position, heading, speed, profile)
 
 
 class OvertakingEnv(AbstractEnv):
@@ -310,15 +211,13 @@ class OvertakingEnv(AbstractEnv):
             for x_j, v_j in zip(xs, speeds, strict=True):
                 position = np.array([x_j, ONCOMING_LANE_Y])
                 oncoming.append(
-                    _traffic_vehicle(cfg.traffic.oncoming, self.road, position, np.pi, v_j)
+                    traffic_vehicle(cfg.traffic.oncoming, self.road, position, np.pi, v_j)
                 )
         # drawn after the scene, so a family without stops draws what it always drew
-        profile = self._stop_profile(rng, lead_speed) if cfg.lead_stop else None
+        profile = StopProfile.sample(rng, cfg, lead_speed) if cfg.lead_stop else None
         for x in lead_xs:
             position = np.array([x, EGO_LANE_Y])
-            lead = _traffic_vehicle(
-                cfg.traffic.leads, self.road, position, 0.0, lead_speed, profile
-            )
+            lead = traffic_vehicle(cfg.traffic.leads, self.road, position, 0.0, lead_speed, profile)
             lead.color = VehicleGraphics.BLUE
             self._others.append(lead)
         self._n_leads = len(self._others)  # the leads, then the oncoming vehicles
@@ -330,17 +229,6 @@ class OvertakingEnv(AbstractEnv):
         if cfg.ego_pull_out[1] > 0 or cfg.ego_pull_out_heading[1] > 0:
             ego.position[1] -= rng.uniform(*cfg.ego_pull_out)  # left is -y in the world
             ego.heading -= rng.uniform(*cfg.ego_pull_out_heading)
-
-    def _stop_profile(self, rng: np.random.Generator, speed: float) -> StopProfile:
-        """The column's stop (every lead brakes at once, so the column keeps its spacing)."""
-        cfg = self.scenario
-        return StopProfile(
-            speed,
-            float(rng.uniform(*cfg.lead_stop_at)),
-            float(rng.uniform(*cfg.lead_stop_duration)),
-            cfg.lead_stop_decel,
-            cfg.lead_start_accel,
-        )
 
     # --- per control step ----------------------------------------------------------------------
 

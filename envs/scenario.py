@@ -228,6 +228,13 @@ def validate(cfg: ScenarioConfig) -> None:
     _check_choice("role", cfg.role, ROLES)
     _check_choice("traffic.leads", cfg.traffic.leads, TRAFFIC_MODELS)
     _check_choice("traffic.oncoming", cfg.traffic.oncoming, TRAFFIC_MODELS)
+    _check_traffic(cfg)
+    _check_solvable(cfg)
+    _check_start(cfg)
+
+
+def _check_traffic(cfg: ScenarioConfig) -> None:
+    """The driver models and their options fit together."""
     if cfg.traffic.lead_speed_period < 0:
         raise ScenarioError("field 'traffic.lead_speed_period': must be >= 0 [s]")
     if cfg.traffic.leads == "idm" and cfg.lead_speed[0] <= 0:
@@ -254,6 +261,10 @@ def validate(cfg: ScenarioConfig) -> None:
                 "field 'oncoming_surge_trigger': must be in (0, 4] m (from the ego lane centre "
                 f"to the oncoming lane centre), got {cfg.oncoming_surge_trigger}"
             )
+
+
+def _check_solvable(cfg: ScenarioConfig) -> None:
+    """Every sampled scene can be solved, and only by overtaking."""
     if cfg.lead_count[0] < 1:
         raise ScenarioError("field 'lead_count': low must be >= 1, every family has a lead")
     if cfg.lead_spacing[0] < 2 * VEHICLE_LENGTH:
@@ -280,6 +291,10 @@ def validate(cfg: ScenarioConfig) -> None:
             f"field 'route_length': a planner that never overtakes could reach {best_keep:.0f} m "
             f"of the {cfg.route_length:.0f} m route; slow the leads or shorten time_limit"
         )
+
+
+def _check_start(cfg: ScenarioConfig) -> None:
+    """The ego starts on the road: in its lane, or pulled out no further than the oncoming lane."""
     if math.isnan(cfg.ego_lateral_offset) or cfg.ego_lateral_offset > LANE_WIDTH / 2:
         raise ScenarioError("field 'ego_lateral_offset': must stay inside the ego lane (<= 2 m)")
     if cfg.ego_lateral_offset + cfg.ego_pull_out[1] > LANE_WIDTH:

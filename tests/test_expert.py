@@ -5,11 +5,11 @@ import pytest
 
 from envs.baselines import eager_planner, keep_planner
 from envs.expert import Expert
-from envs.overtaking import StopProfile
 from envs.plan import N_TEMPORAL, TEMPORAL_DT
 from envs.rollout import run_episode
 from envs.scenario import FAMILIES, VEHICLE_LENGTH
 from envs.seeds import seeds
+from envs.traffic import StopProfile
 from envs.wrappers import make_plan_env
 
 

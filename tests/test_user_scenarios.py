@@ -13,7 +13,7 @@ from cli import run_script as _run
 
 from envs.expert import Expert
 from envs.mixture import FamilyMixEnv
-from envs.overtaking import OvertakingEnv, ReactiveVehicle, ScriptedVehicle
+from envs.overtaking import OvertakingEnv
 from envs.scenario import (
     EGO_LANE_Y,
     FAMILIES,
@@ -24,6 +24,7 @@ from envs.scenario import (
     load_scenario,
 )
 from envs.seeds import seeds
+from envs.traffic import ReactiveVehicle, ScriptedVehicle
 from envs.wrappers import PlanEnv
 from rl_bridge.data import DemoDataset
 from rl_bridge.errors import ConfigError
