@@ -43,9 +43,15 @@ class ControllerConfig:
     )
 
 
+def _clamp(x: float, low: float, high: float) -> float:
+    """np.clip for one number, with np.clip's result, at a tenth of its cost (it runs 5 times a
+    control step)."""
+    return min(max(float(x), low), high)
+
+
 def steering_for_curvature(kappa: float, length: float = VEHICLE_LENGTH) -> float:
     """Front-wheel angle [rad, left +] whose steady turn has curvature kappa [1/m, left +]."""
-    sin_beta = float(np.clip(kappa * length / 2, -0.99, 0.99))
+    sin_beta = _clamp(kappa * length / 2, -0.99, 0.99)
     beta = np.arcsin(sin_beta)
     return float(np.arctan(2 * np.tan(beta)))
 
@@ -65,7 +71,7 @@ def lookahead_point(path: np.ndarray, distance: float) -> np.ndarray:
             return path[0]
         p0, p1 = path[i - 1], path[i]
         d0, d1 = d[i - 1], d[i]
-        w = 0.0 if d1 - d0 < 1e-9 else float(np.clip((distance - d0) / (d1 - d0), 0.0, 1.0))
+        w = 0.0 if d1 - d0 < 1e-9 else _clamp((distance - d0) / (d1 - d0), 0.0, 1.0)
         return p0 + w * (p1 - p0)
     seg = path[-1] - path[-2]
     seg_len = float(np.hypot(*seg))
@@ -104,15 +110,15 @@ class PlanTracker:
         """-> (acceleration [m/s^2], steering [rad, highway-env sign]) for one step of dt [s]."""
         cfg = self.config
         path = world_to_ego(self._world_path, position, heading)
-        lookahead = float(np.clip(cfg.lookahead_time * speed, cfg.lookahead_min, cfg.lookahead_max))
+        lookahead = _clamp(cfg.lookahead_time * speed, cfg.lookahead_min, cfg.lookahead_max)
         target = lookahead_point(path, lookahead)
         kappa = 2.0 * target[1] / max(float(target @ target), 1e-6)
-        steer_left = np.clip(steering_for_curvature(kappa), -cfg.steering_max, cfg.steering_max)
+        steer_left = _clamp(steering_for_curvature(kappa), -cfg.steering_max, cfg.steering_max)
 
         accel = cfg.speed_gain * (self._target_speed - speed)
-        accel = float(np.clip(accel, cfg.accel_min, cfg.accel_max))
+        accel = _clamp(accel, cfg.accel_min, cfg.accel_max)
         step = cfg.jerk_max * dt
-        accel = float(np.clip(accel, self._last_accel - step, self._last_accel + step))
+        accel = _clamp(accel, self._last_accel - step, self._last_accel + step)
         accel = max(accel, -speed / dt)  # brake to a stop, never into reverse
         self._last_accel = accel
         return accel, -float(steer_left)

@@ -232,6 +232,21 @@ class OvertakingEnv(AbstractEnv):
 
     # --- per control step ----------------------------------------------------------------------
 
+    def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict]:
+        """``step`` without the observation: (reward, terminated, truncated, info). PlanEnv
+        runs the control steps of a plan with it and observes once at the end, since nobody
+        reads the observations in between (a fifth of a control step's cost)."""
+        self.time += 1 / self.config["policy_frequency"]
+        self._simulate(action)
+        info = self._info(None, action)
+        if self.render_mode == "human":
+            self.render()
+        return self._reward(action), self._is_terminated(), self._is_truncated(), info
+
+    def observe(self) -> np.ndarray:
+        """The observation of the current state, as ``step`` returns it."""
+        return self.observation_type.observe()
+
     def _simulate(self, action: np.ndarray | None = None) -> None:
         self._vary_lead_speed()
         self._start_surge()
@@ -324,7 +339,7 @@ class OvertakingEnv(AbstractEnv):
     def _is_truncated(self) -> bool:
         return self._control_steps * self.dt >= self.scenario.time_limit - 1e-9
 
-    def _info(self, obs: np.ndarray, action: np.ndarray | None = None) -> dict:
+    def _info(self, obs: np.ndarray | None, action: np.ndarray | None = None) -> dict:
         info = super()._info(obs, action)
         rc = self.route_completion()
         success = self._reached and not (self._collided or self._offroad)

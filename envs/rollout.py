@@ -4,17 +4,17 @@ A planner is any callable ``planner(obs, env) -> plan``: obs the (11, 8) observa
 ``PlanEnv`` (privileged planners read the true state through it, learned ones ignore it), plan a
 (21,) array. If it has a ``reset()`` method, it is called before every episode; if it has
 ``plan_batch(obs (n, 11, 8)) -> (n, 21)`` (it needs no privileged state), each worker drives
-LOCKSTEP episodes at once with one call per plan step (recorded episodes still run alone). The
-caller passes
-a picklable zero-argument ``planner_factory`` (a module-level function or a
-``functools.partial``); each worker process calls it once, so a learned planner loads its
-checkpoint once per worker. Workers run with one torch thread: two processes on two cores is the
-fast configuration here, more threads oversubscribe the CPU.
+up to POOL episodes at once with one call per plan step. The caller passes a picklable
+zero-argument ``planner_factory`` (a module-level function or a ``functools.partial``); each
+worker process calls it once, so a learned planner loads its checkpoint once per worker. Workers
+run with one torch thread: two processes on two cores is the fast configuration here, more
+threads oversubscribe the CPU.
 
 Episodes are (family, seed) pairs, a family given by name or scenario YAML path and reported by
 name: the first ``episodes`` seeds of ``seed_stage``'s range (envs.seeds) for every family, so
-every planner meets the same episodes. Results do not depend on
-the number of workers.
+every planner meets the same episodes. Results do not depend on the number of workers as long as
+a batch planner's plan for a row does not depend on the rows planned beside it (rl_bridge's
+checkpoint planner plans in fixed-size chunks for that reason).
 
 ``record_episode`` runs one episode in the calling process and returns its frames (the plan drawn
 on them); ``write_gif`` writes frames at the GIF rate used everywhere here.
@@ -22,6 +22,7 @@ on them); ``write_gif`` writes frames at the GIF rate used everywhere here.
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -36,7 +37,7 @@ from envs.scenario import FAMILIES, family_name
 from envs.seeds import seeds as seed_list
 from envs.wrappers import PlanEnv, make_plan_env
 
-LOCKSTEP = 16  # episodes a batch planner drives together in each worker
+POOL = 64  # episodes a batch planner drives at once in each worker
 GIF_EVERY = 2  # keep every 2nd control-step frame: 5 frames per simulated second
 GIF_FRAME_MS = 100  # [ms] so a GIF plays at twice real time
 
@@ -102,19 +103,21 @@ def _run_tasks(
     """Worker body: run (family, seed, record_video) tasks with one planner instance."""
     torch.set_num_threads(1)
     planner = planner_factory()
+
+    def save_gif(i: int, env: PlanEnv) -> None:
+        if tasks[i][2] and video_dir is not None:
+            write_gif(Path(video_dir) / f"{family_name(tasks[i][0])}.gif", env.frames)
+
+    if hasattr(planner, "plan_batch"):
+        return run_lockstep(planner, tasks, control_steps, on_end=save_gif)
     envs: dict[tuple[str, bool], PlanEnv] = {}
     out = []
-    if hasattr(planner, "plan_batch"):
-        out = run_lockstep(planner, [t for t in tasks if not t[2]], control_steps)
-        tasks = [t for t in tasks if t[2]]
-    for family, seed, record in tasks:
+    for i, (family, seed, record) in enumerate(tasks):
         key = (family, record)
         if key not in envs:
             envs[key] = make_plan_env(family, control_steps, record_frames=record)
-        env = envs[key]
-        out.append(run_episode(env, planner, seed, family))
-        if record and video_dir is not None:
-            write_gif(Path(video_dir) / f"{family_name(family)}.gif", env.frames)
+        out.append(run_episode(envs[key], planner, seed, family))
+        save_gif(i, envs[key])
     for env in envs.values():
         env.close()
     return out
@@ -128,45 +131,52 @@ def run_lockstep(
     tasks: Sequence[tuple[str, int, bool]],
     control_steps: int,
     on_step: StepHook | None = None,
+    on_end: Callable[[int, PlanEnv], None] | None = None,
 ) -> list[EpisodeMetrics]:
-    """Episodes in groups of LOCKSTEP that advance together: one ``plan_batch`` call plans for
-    every running episode of the group (a learned plan costs about as much for 16 as for 1).
+    """(family, seed, record_frames) episodes, up to POOL at once: one ``plan_batch`` call plans
+    for every running episode, and an episode that ends hands its env to the next task, so the
+    planner's batch stays full until the last tasks. Returns the metrics in task order.
 
     on_step(i, env, obs, plan) -> the plan to execute: called before every step of task i, so a
-    caller can watch each state (or replace the plan) without a loop of its own.
+    caller can watch each state (or replace the plan) without a loop of its own; on_end(i, env)
+    after task i's last step, before its env is reused (its frames, when recorded, are whole).
     """
-    pool: dict[str, list[PlanEnv]] = {}
-    out = []
-    for start in range(0, len(tasks), LOCKSTEP):
-        group = tasks[start : start + LOCKSTEP]
-        taken: dict[str, int] = {}
-        envs = []
-        for family, _, _ in group:
-            free = pool.setdefault(family, [])
-            taken[family] = taken.get(family, 0) + 1
-            if taken[family] > len(free):
-                free.append(make_plan_env(family, control_steps))
-            envs.append(free[taken[family] - 1])
-        obs = [env.reset(seed=seed)[0] for env, (_, seed, _) in zip(envs, group, strict=True)]
-        results: list[EpisodeMetrics | None] = [None] * len(group)
-        running = list(range(len(group)))
-        while running:
-            plans = planner.plan_batch(np.stack([obs[i] for i in running]))
-            still = []
-            for i, plan in zip(running, plans, strict=True):
-                if on_step is not None:
-                    plan = on_step(start + i, envs[i], obs[i], plan)
-                obs[i], _, terminated, truncated, info = envs[i].step(plan)
-                if terminated or truncated:
-                    name = family_name(group[i][0])
-                    results[i] = EpisodeMetrics.from_info(info, name, group[i][1])
-                else:
-                    still.append(i)
-            running = still
-        out.extend(r for r in results if r is not None)
-    for env in (e for envs_of_family in pool.values() for e in envs_of_family):
+    free: dict[tuple[str, bool], list[PlanEnv]] = {}
+    results: list[EpisodeMetrics | None] = [None] * len(tasks)
+    running: dict[int, tuple[PlanEnv, np.ndarray]] = {}  # task index -> its env, last obs
+    waiting = iter(range(len(tasks)))
+
+    def start(i: int) -> None:
+        family, seed, record = tasks[i]
+        envs = free.setdefault((family, record), [])
+        env = envs.pop() if envs else make_plan_env(family, control_steps, record_frames=record)
+        running[i] = env, env.reset(seed=seed)[0]
+
+    for i in itertools.islice(waiting, POOL):
+        start(i)
+    while running:
+        order = list(running)
+        plans = planner.plan_batch(np.stack([running[i][1] for i in order]))
+        for i, plan in zip(order, plans, strict=True):
+            env, obs = running[i]
+            if on_step is not None:
+                plan = on_step(i, env, obs, plan)
+            obs, _, terminated, truncated, info = env.step(plan)
+            if not (terminated or truncated):
+                running[i] = env, obs
+                continue
+            family, seed, record = tasks[i]
+            results[i] = EpisodeMetrics.from_info(info, family_name(family), seed)
+            if on_end is not None:
+                on_end(i, env)
+            del running[i]
+            free[(family, record)].append(env)
+            following = next(waiting, None)
+            if following is not None:
+                start(following)
+    for env in (e for envs in free.values() for e in envs):
         env.close()
-    return out
+    return [r for r in results if r is not None]
 
 
 def evaluate_episodes(

@@ -156,7 +156,7 @@ class PlanEnv(gym.Wrapper):
         total, terms = 0.0, dict.fromkeys(REWARD_TERMS, 0.0)
         for _ in range(self.control_steps):
             action = self.tracker.action(ego.position, ego.heading, ego.speed, base.dt)
-            obs, reward, terminated, truncated, info = self.env.step(action)
+            reward, terminated, truncated, info = base.advance(action)
             if self.record_frames:
                 self.frames.append(self._frame())
             total += reward
@@ -166,7 +166,7 @@ class PlanEnv(gym.Wrapper):
                 break
         info = self._plan_info(info, terms)
         info["plan_sanitized"] = nonfinite or clipped
-        return obs, total, terminated, truncated, info
+        return base.observe(), total, terminated, truncated, info
 
     def _frame(self) -> np.ndarray:
         """The rendered frame (H, W, 3), with the tracked plan drawn when there is one."""

@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from envs.expert import Expert
 from envs.observation import EGO_LATERAL
-from envs.rollout import LOCKSTEP, run_lockstep
+from envs.rollout import POOL, run_lockstep
 from envs.seeds import SEED_RANGES
 from envs.wrappers import PlanEnv
 from rl_bridge.checkpoint import finished, load_checkpoint
@@ -103,7 +103,7 @@ def _relabel(
 ) -> list[dict]:
     """Worker: the planner drives each (family, seed) episode, the expert labels every state.
 
-    ``envs.rollout.run_lockstep`` drives them LOCKSTEP at a time (one planner call for all); each
+    ``envs.rollout.run_lockstep`` drives up to POOL at a time (one planner call for all); each
     has its own expert, so the expert's overtake-or-follow state follows the planner's episode.
     """
     torch.set_num_threads(1)
@@ -140,8 +140,8 @@ def relabel_rollouts(
         for i, family in enumerate(cfg.families)
         for j in range(cfg.episodes)
     ]
-    # One lockstep group per job: workers load the planner once per job, the bar moves per group.
-    chunks = [tasks[i : i + LOCKSTEP] for i in range(0, len(tasks), LOCKSTEP)]
+    # One pool of episodes per job: workers load the planner once per job, the bar moves per group.
+    chunks = [tasks[i : i + POOL] for i in range(0, len(tasks), POOL)]
     work = functools.partial(
         _relabel, checkpoint, control_steps=control_steps, expert_prob=cfg.expert_prob
     )

@@ -102,6 +102,11 @@ def check_anchor_rank(actor: BridgeActor | GaussianPolicy, rank: int, path: str 
         )
 
 
+# Rows per planner call in evaluation: the pool of envs/rollout.py (64) plans in one call, at
+# about 1.1 ms a plan on one thread (16 rows: 2.0 ms, 1 row: 15 ms).
+PLAN_CHUNK = 64
+
+
 class CheckpointPlanner:
     """The envs' planner protocol, ``planner(obs, env) -> plan``, for a checkpoint's actor.
 
@@ -121,8 +126,20 @@ class CheckpointPlanner:
 
     @torch.no_grad()
     def plan_batch(self, obs: np.ndarray) -> np.ndarray:
-        """obs (n, 11, 8) -> plans (n, 21): lets the evaluation drive many episodes at once."""
-        obs = torch.as_tensor(obs, dtype=torch.float32)
+        """obs (n, 11, 8) -> plans (n, 21), in chunks of PLAN_CHUNK rows, the last one padded.
+
+        A CPU matmul rounds a row differently with the number of rows beside it, so a plan
+        would depend on which episodes happen to run with it; at a fixed chunk size it does
+        not (tests/test_rollout.py), and an evaluation's results do not depend on its workers,
+        its pool or the order in which episodes end.
+        """
+        n = len(obs)
+        rows = -(-n // PLAN_CHUNK) * PLAN_CHUNK
+        padded = torch.as_tensor(np.concatenate([obs, np.repeat(obs[-1:], rows - n, 0)]))
+        plans = [self._plan(chunk) for chunk in padded.float().split(PLAN_CHUNK)]
+        return torch.cat(plans)[:n].numpy()
+
+    def _plan(self, obs: torch.Tensor) -> torch.Tensor:
         if self.anchor_rank == 1:
-            return self.actor.act(obs, stochastic=False)["action"].numpy()
-        return self.actor.act(obs, stochastic=False, anchor_rank=self.anchor_rank)["action"].numpy()
+            return self.actor.act(obs, stochastic=False)["action"]
+        return self.actor.act(obs, stochastic=False, anchor_rank=self.anchor_rank)["action"]

@@ -1,10 +1,18 @@
-"""Multi-process evaluation gives per-family summaries independent of the worker count."""
+"""Evaluation gives per-family summaries independent of the worker count and of the pool."""
 
+import functools
+
+import numpy as np
 import pytest
+from synthetic import random_obs
 
+from envs import rollout
 from envs.baselines import keep_planner
 from envs.metrics import SUMMARY_KEYS
-from envs.rollout import evaluate
+from envs.rollout import evaluate, evaluate_episodes
+from rl_bridge.benchmark import write_random_init
+from rl_bridge.evaluate import PLAN_CHUNK, CheckpointPlanner
+from rl_bridge.policy import PlannerConfig
 
 
 @pytest.mark.expensive
@@ -21,3 +29,24 @@ def test_evaluate_two_workers_matches_one(tmp_path):
 def test_evaluate_in_process():
     result = evaluate(keep_planner, ["clear"], episodes=1, workers=1)
     assert result["clear"]["episodes"] == 1 and result["clear"]["timeout_rate"] == 100.0
+
+
+def test_pooled_evaluation_plans_each_episode_as_if_it_ran_alone(tmp_path, monkeypatch):
+    """Episodes that share planner calls, in any number, get the plans they would get alone.
+
+    The default network's size: whether a CPU kernel rounds a row by its position in the batch
+    depends on the shapes (at 2 heads of 32 it does), and the default's is what must hold.
+    """
+    checkpoint = write_random_init(tmp_path, PlannerConfig())
+    planner = CheckpointPlanner(checkpoint)
+    obs = random_obs(PLAN_CHUNK + 6).numpy()
+    together = planner.plan_batch(obs)
+    assert np.array_equal(planner.plan_batch(obs[:5]), together[:5])
+    assert np.array_equal(planner.plan_batch(obs[PLAN_CHUNK:][::-1]), together[PLAN_CHUNK:][::-1])
+    assert np.array_equal(planner(obs[3]), together[3])
+
+    factory = functools.partial(CheckpointPlanner, checkpoint)
+    pooled = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=1)
+    monkeypatch.setattr(rollout, "POOL", 1)
+    alone = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=1)
+    assert pooled == alone and len(pooled) == 6
