@@ -205,10 +205,12 @@ def bench_finetune(
         scalars = read_scalars(root / "run" / "tensorboard")
     collect_s = scalars["time/collect_s"][1][1:]
     learn_s = scalars["time/learn_s"][1][1:]
+    collect, learn = statistics.median(collect_s.tolist()), statistics.median(learn_s.tolist())
     return {
-        "collect_s_per_iter": statistics.median(collect_s.tolist()),
-        "learn_s_per_iter": statistics.median(learn_s.tolist()),
+        "collect_s_per_iter": collect,
+        "learn_s_per_iter": learn,
         "plans_per_iter": frames,
+        "plans_per_s": frames / (collect + learn),
     }
 
 
@@ -247,7 +249,7 @@ def bench_collect(
     control steps/s, and the share of a planning step spent in the policy (timed in one
     process: actor call vs PlanEnv step).
     ``backend="ray"`` also times the Ray backend on the same envs per worker, right after the
-    local one, and gives ``ratio`` = ray / local.
+    local one (``ray_plans_per_s``), and gives ``ratio`` = ray / local.
     """
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -270,15 +272,15 @@ def bench_collect(
                 if td.get("done").any():
                     td = env.reset()
         env.close()
-        speeds = {"local": _plans_per_s("local", actor, env_cfg, batch, batches, workers)}
+        speeds = {"plans_per_s": _plans_per_s("local", actor, env_cfg, batch, batches, workers)}
         if backend == "ray":
-            speeds["ray"] = _plans_per_s("ray", actor, env_cfg, batch, batches, workers)
-            speeds["ratio"] = speeds["ray"] / speeds["local"]
+            speeds["ray_plans_per_s"] = _plans_per_s("ray", actor, env_cfg, batch, batches, workers)
+            speeds["ratio"] = speeds["ray_plans_per_s"] / speeds["plans_per_s"]
     finally:
         torch.set_num_threads(threads)
     return {
         **speeds,
-        "control_steps_per_s": speeds["local"] * env_cfg.control_steps,
+        "control_steps_per_s": speeds["plans_per_s"] * env_cfg.control_steps,
         "policy_share": policy_s / (policy_s + env_s),
         "workers": workers,
         "envs_per_worker": env_cfg.envs_per_worker,

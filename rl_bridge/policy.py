@@ -329,7 +329,8 @@ class BridgePlanner(nn.Module):
             full       x_t = alpha_t x_0 + sigma_t eps,
             truncated  x_t = alpha_t y + sigma_t eps (the noised anchor, DiffusionDrive);
         the classifier learns y's index (no classifier term for full diffusion).
-        Returns {loss, loss_bridge, loss_cls, cls_accuracy}; only `loss` is meant for backward.
+        Returns {loss, loss_bridge, loss_cls, cls_accuracy} and, with anchors, the classifier's
+        (B, K) anchor_logits (detached); only `loss` is meant for backward.
         """
         x0 = expert_plan if normalized else self.normalize(expert_plan)
         target = nearest_anchor(x0, self.anchors)
@@ -348,9 +349,12 @@ class BridgePlanner(nn.Module):
             accuracy = (logits.argmax(-1) == target).float().mean().detach()
         else:
             loss_cls = accuracy = x0.new_zeros(())
-        return {
+        out = {
             "loss": self.cfg.w_bridge * loss_bridge + self.cfg.w_cls * loss_cls,
             "loss_bridge": loss_bridge,
             "loss_cls": loss_cls,
             "cls_accuracy": accuracy,
         }
+        if self.uses_anchors:
+            out["anchor_logits"] = logits.detach()
+        return out

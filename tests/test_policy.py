@@ -92,7 +92,8 @@ def test_il_loss_trains_denoiser_and_classifier() -> None:
     obs = _obs(16, seed=4)
     expert = planner.denormalize(planner.anchors[torch.arange(16) % CFG.n_anchors] + 0.1)
     out = planner.il_loss(obs, expert, generator=torch.Generator().manual_seed(0))
-    assert set(out) == {"loss", "loss_bridge", "loss_cls", "cls_accuracy"}
+    assert set(out) == {"loss", "loss_bridge", "loss_cls", "cls_accuracy", "anchor_logits"}
+    assert out["anchor_logits"].shape == (16, CFG.n_anchors)
     torch.testing.assert_close(out["loss"], out["loss_bridge"] + out["loss_cls"])
     same = planner.il_loss(
         obs, planner.normalize(expert), normalized=True, generator=torch.Generator().manual_seed(0)

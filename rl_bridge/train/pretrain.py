@@ -69,6 +69,9 @@ class PretrainConfig:
     )
     log_every: int = param(20, "updates between TensorBoard training scalars", ge=1)
     val_batch: int = param(1024, "validation frames per forward pass", ge=1)
+    val_plan_frames: int = param(
+        1024, "validation frames whose deterministic plan is scored (ADE, FDE, speed error)", ge=1
+    )
     ego_motion_swap: float = param(
         0.3,
         "share of training frames given another frame's ego speed and acceleration (against "
@@ -109,38 +112,42 @@ def _warm_start(cfg: PretrainConfig) -> BridgePlanner:
 
 
 @torch.no_grad()
-def validate(planner: BridgePlanner, frames: TensorDict, batch: int) -> dict[str, float]:
-    """Losses (fixed noise), plan ADE/FDE [m], speed error, and the classifier's top-1/top-3
-    accuracy where there is one (full diffusion has none, and a 0 would read as a result)."""
+def validate(
+    planner: BridgePlanner, frames: TensorDict, batch: int, plan_frames: int
+) -> dict[str, float]:
+    """Losses (fixed noise) and the classifier's top-1/top-3 accuracy, where there is one (full
+    diffusion has none, and a 0 would read as a result), over every validation frame; plan
+    ADE/FDE [m] and speed error over a fixed random subset of ``plan_frames`` of them, since
+    each deterministic plan runs the whole chain and would cost most of the pass."""
     planner.eval()
     gen = torch.Generator().manual_seed(0)
-    sums: dict[str, float] = {}
     n = frames.batch_size[0]
+    scored = torch.zeros(n, dtype=torch.bool)
+    scored[torch.randperm(n, generator=torch.Generator().manual_seed(0))[:plan_frames]] = True
+    sums: dict[str, float] = {}
     for start in range(0, n, batch):
         part = frames[start : start + batch]
         obs, expert = part["observation"], part["expert_plan"]
         targets = planner.target(part)
         losses = planner.il_loss(obs, targets, generator=gen)
-        plan = planner.plan(obs)
-        dist = (plan[:, :-1] - expert[:, :-1]).reshape(-1, PLAN_DIM // 2, 2).norm(dim=-1)
-        stats = {
-            "loss": losses["loss"] * len(part),
-            "loss_bridge": losses["loss_bridge"] * len(part),
-            "loss_cls": losses["loss_cls"] * len(part),
-            "ade": dist.mean(-1).sum(),
-            "fde": dist[:, -1].sum(),
-            "speed_error": (plan[:, -1] - expert[:, -1]).abs().sum(),
-        }
+        stats = {k: losses[k] * len(part) for k in ("loss", "loss_bridge", "loss_cls")}
         if planner.uses_anchors:
             target = nearest_anchor(planner.normalize(targets), planner.anchors)
-            logits = planner.anchor_logits(planner.encode(obs))
-            top3 = logits.topk(min(3, logits.shape[-1]), dim=-1).indices
+            top3 = losses["anchor_logits"].topk(min(3, planner.cfg.n_anchors), dim=-1).indices
             stats["top1"] = (top3[:, 0] == target).float().sum()
             stats["top3"] = (top3 == target.unsqueeze(-1)).any(-1).float().sum()
+        pick = scored[start : start + batch]
+        if pick.any():
+            plan = planner.plan(obs[pick])
+            dist = (plan[:, :-1] - expert[pick][:, :-1]).reshape(-1, PLAN_DIM // 2, 2).norm(dim=-1)
+            stats["ade"] = dist.mean(-1).sum()
+            stats["fde"] = dist[:, -1].sum()
+            stats["speed_error"] = (plan[:, -1] - expert[pick][:, -1]).abs().sum()
         for k, v in stats.items():
             sums[k] = sums.get(k, 0.0) + float(v)
     planner.train()
-    return {k: v / n for k, v in sums.items()}
+    planned = int(scored.sum())
+    return {k: v / (planned if k in ("ade", "fde", "speed_error") else n) for k, v in sums.items()}
 
 
 def _checkpoint(
@@ -235,7 +242,7 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
                     logger.log_scalar("train/grad_norm", guard.last_grad_norm, step)
                     logger.log_scalar("train/skipped_updates", guard.skipped, step)
             counters["epoch"] += 1
-            metrics = validate(planner, val, cfg.val_batch)
+            metrics = validate(planner, val, cfg.val_batch, cfg.val_plan_frames)
             for k, v in metrics.items():
                 logger.log_scalar(f"val/{k}", v, counters["step"])
             logger.log_scalar("train/elapsed_s", time.monotonic() - start, counters["step"])
