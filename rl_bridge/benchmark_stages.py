@@ -30,6 +30,7 @@ from rl_bridge.policy import PlannerConfig
 from rl_bridge.report import read_scalars
 from rl_bridge.train.augment import swap_ego_motion
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
+from rl_bridge.train.threads import ThreadTuner
 
 PLAN_S = 0.5  # [s] simulated per plan: 5 control steps of 0.1 s (PlanEnv's default)
 DEFAULT_FRAMES = 170_000  # frames of the default demonstrations (configs/collect.yaml, kept)
@@ -116,10 +117,12 @@ def busy_core() -> Iterator[None]:
         proc.join()
 
 
-def _pretrain_updates(updates: int = 30, frames: int = 8_192) -> Callable[[], float]:
-    """A timer of ``updates`` imitation updates of the default config at its threads and batch
-    (the work of a pretraining epoch); returns seconds per update."""
+def _pretrain_updates(updates: int = 40, frames: int = 8_192) -> Callable[[], float]:
+    """A timer of imitation updates of the default config at its batch and threads, chosen by
+    the ThreadTuner as in pretraining (the work of an epoch); returns seconds per update, over
+    the ``updates`` less the tuner's first probe."""
     cfg = PretrainConfig()
+    warmup = ThreadTuner(cfg.threads, cfg.adapt_threads).probe_calls
     planner = random_planner(cfg.planner).train()
     optimizer = torch.optim.AdamW(planner.parameters(), lr=cfg.optim.lr)
     gen = torch.Generator().manual_seed(0)
@@ -129,19 +132,20 @@ def _pretrain_updates(updates: int = 30, frames: int = 8_192) -> Callable[[], fl
 
     def run() -> float:
         threads = torch.get_num_threads()
-        torch.set_num_threads(cfg.threads)
+        tuner = ThreadTuner(cfg.threads, cfg.adapt_threads)
         try:
             start = time.perf_counter()
             for i in range(updates):
-                rows = torch.randint(frames, (batch,), generator=gen)
-                x = swap_ego_motion(obs[rows], cfg.ego_motion_swap, gen)
-                loss = planner.il_loss(x, plans[rows], normalized=True)["loss"]
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                optimizer.step()
-                if i == 1:  # two warm-up updates
+                with tuner.timed():
+                    rows = torch.randint(frames, (batch,), generator=gen)
+                    x = swap_ego_motion(obs[rows], cfg.ego_motion_swap, gen)
+                    loss = planner.il_loss(x, plans[rows], normalized=True)["loss"]
+                    optimizer.zero_grad(set_to_none=True)
+                    loss.backward()
+                    optimizer.step()
+                if i == warmup - 1:  # the tuner's first choice, as pretraining makes it
                     start = time.perf_counter()
-            return (time.perf_counter() - start) / (updates - 2)
+            return (time.perf_counter() - start) / (updates - warmup)
         finally:
             torch.set_num_threads(threads)
 
@@ -152,7 +156,7 @@ def bench_contention(finetune_config: str = "configs/finetune.yaml") -> dict[str
     """Each stage alone, then beside a busy loop on one core: the slowdown ratios (busy / alone).
 
     On 2 cores the other process takes half the CPU, so 2x is the fair limit; OpenMP threads
-    that spin at barriers made it 3-10x (rl_bridge/__init__.py sets them to wait passively).
+    that spin at barriers made it 3-10x (rl_bridge/train/threads.py).
     Pretraining: its updates at the default threads; fine-tuning: seconds per PPO iteration
     (collection + learner) of ``finetune_config``.
     """

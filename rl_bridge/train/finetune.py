@@ -55,8 +55,13 @@ class FinetuneConfig:
     threads: int = param(
         2,
         "torch threads of the learner process: its update runs while the collector workers "
-        "wait, so 2 uses both cores of a 2-core CPU; set 1 when another job shares the CPU",
+        "wait, so 2 uses both cores of a 2-core CPU",
         ge=1,
+    )
+    adapt_threads: bool = param(
+        True,
+        "run learner updates at one thread while that is faster (another process keeps a core "
+        "busy); false keeps `threads`, bit-reproducible whatever the machine's load",
     )
     device: str = param(
         "cpu",
@@ -161,6 +166,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 log_batch(logger, batch, step, cfg.env.families)
                 log_stats(logger, stats, cfg, step)
                 _log_timing(logger, cfg, batch.numel(), collect_s, learn_s, step)
+                logger.log_scalar("train/threads", learner.tuner.threads, step)
                 last = step >= cfg.collector.total_frames
                 if counters["iteration"] % cfg.eval.every == 0 or last:
                     _evaluate(run, logger, cfg, bar)

@@ -25,6 +25,7 @@ from rl_bridge.errors import CheckpointError
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard
 from rl_bridge.train.policy_kit import PolicyKit, build_policy
+from rl_bridge.train.threads import ThreadTuner
 
 if TYPE_CHECKING:
     from rl_bridge.train.finetune import FinetuneConfig
@@ -71,6 +72,7 @@ class Learner:
             batch_size=cfg.optim.minibatch,
         )
         self.guard = NonFiniteGuard(cfg.optim.nonfinite_patience)
+        self.tuner = ThreadTuner(cfg.threads, cfg.adapt_threads)
         self.counters = {"iteration": 0, "frames": 0}
         self.best = -1.0
         self.elapsed_before = 0.0  # wall time of the earlier sessions of a resumed run
@@ -142,21 +144,25 @@ class Learner:
             self.buffer.empty()
             self.buffer.extend(flat)
             for _ in range(n_mb):
-                out = kit.loss(self.buffer.sample())
-                critic_loss = out["loss_critic"]
-                actor_loss = out["loss_objective"] + out["loss_entropy"]
-                if "loss_il" in out:
-                    actor_loss = actor_loss + out["loss_il"]
-                kit.optimizer.zero_grad(set_to_none=True)
-                self.critic_opt.zero_grad(set_to_none=True)
-                (critic_loss if warmup else critic_loss + actor_loss).backward()
-                groups = [self.critic.parameters()]
-                if not warmup:
-                    groups.append(kit.parameters)
-                if guard.check_groups(critic_loss + actor_loss.detach(), groups, cfg.grad_clip):
-                    self.critic_opt.step()
+                with self.tuner.timed():
+                    out = kit.loss(self.buffer.sample())
+                    critic_loss = out["loss_critic"]
+                    actor_loss = out["loss_objective"] + out["loss_entropy"]
+                    if "loss_il" in out:
+                        actor_loss = actor_loss + out["loss_il"]
+                    kit.optimizer.zero_grad(set_to_none=True)
+                    self.critic_opt.zero_grad(set_to_none=True)
+                    (critic_loss if warmup else critic_loss + actor_loss).backward()
+                    groups = [self.critic.parameters()]
                     if not warmup:
-                        kit.optimizer.step()
+                        groups.append(kit.parameters)
+                    stepped = guard.check_groups(
+                        critic_loss + actor_loss.detach(), groups, cfg.grad_clip
+                    )
+                    if stepped:
+                        self.critic_opt.step()
+                        if not warmup:
+                            kit.optimizer.step()
                 for k, v in out.items():
                     sums[k] = sums.get(k, 0) + v.detach().cpu()
                 norms = guard.last_grad_norms

@@ -37,6 +37,7 @@ from rl_bridge.evaluate import planner_from_state
 from rl_bridge.policy import BridgePlanner, PlannerConfig, demo_target
 from rl_bridge.train.augment import swap_ego_motion
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
+from rl_bridge.train.threads import ThreadTuner
 from rl_bridge.trajectory import PLAN_DIM, Normalizer
 
 CHECKPOINT_KIND = "pretrain"
@@ -66,6 +67,11 @@ class PretrainConfig:
     val_fraction: float = param(0.1, "share of episodes held out for validation", gt=0, lt=1)
     threads: int = param(
         2, "torch CPU threads (2 on an idle 2-core CPU; 1 when other processes share it)", ge=1
+    )
+    adapt_threads: bool = param(
+        True,
+        "run updates at one thread while that is faster (another process keeps a core busy); "
+        "false keeps `threads`, bit-reproducible whatever the machine's load",
     )
     log_every: int = param(20, "updates between TensorBoard training scalars", ge=1)
     val_batch: int = param(1024, "validation frames per forward pass", ge=1)
@@ -172,7 +178,7 @@ def _checkpoint(
 
 def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     """Run (or resume) pretraining; returns the path of the best checkpoint."""
-    torch.set_num_threads(cfg.threads)
+    tuner = ThreadTuner(cfg.threads, cfg.adapt_threads)
     cfg.planner.check()
     run = Path(cfg.out)
     last_path, best_path = run / "checkpoints" / "last.pt", run / "checkpoints" / "best.pt"
@@ -221,16 +227,17 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
             for i, batch in enumerate(
                 minibatches(train, cfg.optim.batch_size, torch.default_generator)
             ):
-                obs = swap_ego_motion(
-                    batch["observation"], cfg.ego_motion_swap, torch.default_generator
-                )
-                losses = planner.il_loss(obs, planner.target(batch))
-                loss = losses["loss"]
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                stepped = guard.check(loss, planner.parameters(), cfg.optim.grad_clip)
-                if stepped:
-                    optimizer.step()
+                with tuner.timed():
+                    obs = swap_ego_motion(
+                        batch["observation"], cfg.ego_motion_swap, torch.default_generator
+                    )
+                    losses = planner.il_loss(obs, planner.target(batch))
+                    loss = losses["loss"]
+                    optimizer.zero_grad(set_to_none=True)
+                    loss.backward()
+                    stepped = guard.check(loss, planner.parameters(), cfg.optim.grad_clip)
+                    if stepped:
+                        optimizer.step()
                 scheduler.step(epoch + (i + 1) / steps_per_epoch)
                 counters["step"] += 1
                 if counters["step"] % cfg.log_every == 0 or not stepped:
@@ -241,6 +248,7 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
                     logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step)
                     logger.log_scalar("train/grad_norm", guard.last_grad_norm, step)
                     logger.log_scalar("train/skipped_updates", guard.skipped, step)
+                    logger.log_scalar("train/threads", tuner.threads, step)
             counters["epoch"] += 1
             metrics = validate(planner, val, cfg.val_batch, cfg.val_plan_frames)
             for k, v in metrics.items():
