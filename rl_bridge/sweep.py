@@ -40,10 +40,12 @@ from rl_bridge.sweep_ledger import record_path
 from rl_bridge.sweep_ledger import restore as ledger_restore
 
 # Keys that only say where a stage reads or writes, or where it runs (the Ray collector backend
-# collects the local backend's batches; a GPU learner does the same maths, up to rounding): they
-# never make two stages different, so a sweep begun here can be finished on a cluster.
+# collects the local backend's batches; a GPU learner, or one whose thread count follows the
+# machine's load, does the same maths up to rounding; pretraining's val_plan_frames changes a
+# logged figure only): they never make two stages different, so a sweep begun here can be
+# finished on a cluster or on a busy machine.
 PATH_KEYS = ("out", "data", "init", "aggregate")
-RUNTIME_KEYS = ("device", "collector.backend", "collector.ray")
+RUNTIME_KEYS = ("device", "collector.backend", "collector.ray", "adapt_threads", "val_plan_frames")
 SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
 # Options added after sweeps had begun (the ablations' planner variants, the evaluation's anchor
 # rank, pretraining's ego-motion swap): at these values, which are what a stage run before the
