@@ -7,7 +7,7 @@
 init: runs/pretrain/checkpoints/best.pt
 out: runs/finetune
 seed: 0
-threads: 2            # set 1 if another job shares the CPU: 2 threads on a loaded CPU run ~4x slower
+threads: 2            # the learner drops to 1 while that is faster (adapt_threads: another job on the CPU)
 actor:
   finetune_steps: 5   # the last 5 of 20 bridge steps; a frozen pretrained copy runs the rest
 env:
