@@ -10,11 +10,12 @@ import pytest
 import torch
 from synthetic import tiny_planner
 
+from rl_bridge import keys
 from rl_bridge.benchmark import write_random_init
 from rl_bridge.checkpoint import load_checkpoint, save_checkpoint
 from rl_bridge.config import load_config
 from rl_bridge.errors import ConfigError
-from rl_bridge.train.collection import open_collector
+from rl_bridge.train.collection import open_collector, sync_weights
 from rl_bridge.train.common import resolve_device
 from rl_bridge.train.finetune import FinetuneConfig, check_config
 from rl_bridge.train.learner import Learner
@@ -109,3 +110,26 @@ def test_ray_batches_must_split_over_the_workers(setup):
     )  # fmt: skip
     with pytest.raises(ConfigError, match=r"'collector\.frames_per_batch': 32 does not split"):
         check_config(bad)
+
+
+def test_collector_workers_plan_with_the_weights_last_synced(setup):
+    """The workers' traced denoisers plan with the current weights: after a change and a sync,
+    the batch's log-probs are those of the changed weights, recomputed here without a trace
+    (a trace that kept the weights it was traced with fails this)."""
+    cfg, _ = setup
+    learner = Learner(cfg, torch.device("cpu"))
+    actor = learner.kit.collect_actor
+    with open_collector(cfg.collector, cfg.env, actor, 0, 0, 1) as collector:
+        for i, batch in enumerate(collector):
+            if i == 0:
+                with torch.no_grad():
+                    for p in actor.planner.denoiser.parameters():
+                        p.mul_(1.3)
+                sync_weights(collector)
+                continue
+            flat = batch.reshape(-1)
+            obs, anchor, chain = (flat.get(k) for k in (keys.OBSERVATION, keys.ANCHOR, keys.CHAIN))
+            with torch.enable_grad():
+                recomputed, _ = actor.evaluate(obs, anchor, chain)
+            torch.testing.assert_close(flat.get(keys.LOG_PROB), recomputed.detach())
+            break

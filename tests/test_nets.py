@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import pytest
 import torch
 
@@ -92,3 +95,43 @@ def test_encoder_runs_once_per_plan() -> None:
 def test_config_rejects_heads_that_do_not_divide_the_width() -> None:
     with pytest.raises(ConfigError):
         NetConfig(d_model=64, heads=3)
+
+
+def test_the_traced_denoiser_is_the_eager_one_bit_for_bit() -> None:
+    """Without gradients the denoiser runs a trace of itself: same numbers at any batch, the
+    current weights (updated in place or loaded), nothing in its state_dict, not pickled."""
+    encoder, denoiser, _, _ = _nets()
+    denoiser.eval()
+
+    def both(batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        cache = denoiser.cache(encoder(_obs(batch, seed=batch)))
+        x, x_T = torch.randn(batch, PLAN_DIM), torch.randn(batch, PLAN_DIM)
+        with torch.no_grad():
+            traced = denoiser(x, 0.4, x_T, cache)
+        with torch.enable_grad():
+            eager = denoiser(x, 0.4, x_T, cache)
+        return traced, eager
+
+    for batch in (1, 3, 64):
+        traced, eager = both(batch)
+        assert torch.equal(traced, eager)
+    with torch.no_grad():
+        for p in denoiser.parameters():
+            p.mul_(1.5)
+    traced, eager = both(4)
+    assert torch.equal(traced, eager)
+    denoiser.load_state_dict({k: v * 0.5 for k, v in denoiser.state_dict().items()})
+    traced, eager = both(4)
+    assert torch.equal(traced, eager)
+    denoiser.pos = torch.nn.Parameter(denoiser.pos.detach() + 1.0)  # swapped in, not copied
+    traced, eager = both(4)
+    assert torch.equal(traced, eager)
+    assert "_trace" in denoiser.__dict__ and "_trace" not in copy.deepcopy(denoiser).__dict__
+    assert not any("trace" in k for k in denoiser.state_dict())
+    clone = pickle.loads(pickle.dumps(denoiser))
+    assert "_trace" not in clone.__dict__
+    denoiser.double()  # another dtype: traced again
+    cache = denoiser.cache(encoder.double()(_obs(2).double()))
+    x = torch.randn(2, PLAN_DIM, dtype=torch.float64)
+    with torch.no_grad():
+        assert denoiser(x, 0.2, x, cache).dtype == torch.float64
