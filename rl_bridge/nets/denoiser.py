@@ -119,6 +119,9 @@ class Denoiser(nn.Module):
         if cached is None or cached[0] != key:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                # deprecated in torch 2.13 in favour of compile/export, which cannot take the
+                # chain's per-step calls cheaply yet (docs/speed.md); it still works
+                warnings.simplefilter("ignore", DeprecationWarning)
                 traced = torch.jit.trace(_Predict(self), example, check_trace=False)
             self.__dict__["_trace"] = cached = (key, traced)
         return cached[1]
