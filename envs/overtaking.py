@@ -27,8 +27,7 @@ import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.action import action_factory
 from highway_env.envs.common.observation import observation_factory
-from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import Road, RoadNetwork
+from highway_env.road.road import Road
 from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
@@ -40,6 +39,7 @@ from envs.metrics import (
     time_to_collision,
 )
 from envs.observation import TokenObservation
+from envs.road import two_lane_road
 from envs.scenario import (
     CENTRE_LINE_Y,
     EGO_LANE_Y,
@@ -140,39 +140,7 @@ class OvertakingEnv(AbstractEnv):
         )
 
     def _make_road(self) -> None:
-        length = self.scenario.road_length
-        net = RoadNetwork()
-        c, s, n = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
-        net.add_lane(
-            "a",
-            "b",
-            StraightLane(
-                [0, ONCOMING_LANE_Y],
-                [length, ONCOMING_LANE_Y],
-                line_types=(c, s),
-                speed_limit=self.scenario.speed_limit,
-            ),
-        )
-        net.add_lane(
-            "a",
-            "b",
-            StraightLane(
-                [0, EGO_LANE_Y],
-                [length, EGO_LANE_Y],
-                line_types=(n, c),
-                speed_limit=self.scenario.speed_limit,
-            ),
-        )
-        net.add_lane(
-            "b",
-            "a",
-            StraightLane(
-                [length, ONCOMING_LANE_Y],
-                [0, ONCOMING_LANE_Y],
-                line_types=(n, n),
-                speed_limit=self.scenario.speed_limit,
-            ),
-        )
+        net = two_lane_road(self.scenario.road_length, self.scenario.speed_limit)
         self.road = Road(
             network=net, np_random=self.np_random, record_history=self.config["show_trajectories"]
         )

@@ -149,7 +149,7 @@ def random_planner(cfg: PlannerConfig, seed: int = 0) -> BridgePlanner:
     return BridgePlanner(cfg, anchors, normalizer)
 
 
-def _synthetic_demos(directory: Path, n: int = 2_048, seed: int = 0) -> None:
+def synthetic_demos(directory: Path, n: int = 2_048, seed: int = 0) -> None:
     """A demonstration set of the real layout (random scenes, straight plans) for the IL term."""
     gen = torch.Generator().manual_seed(seed)
     net = PlannerConfig().net
@@ -165,7 +165,7 @@ def _synthetic_demos(directory: Path, n: int = 2_048, seed: int = 0) -> None:
 def write_random_init(root: Path, planner_cfg: PlannerConfig) -> Path:
     """A pretraining checkpoint of a random planner (``root/init.pt``) whose dataset is a
     synthetic demonstration set (``root/demos``): fine-tuning's start, without pretraining."""
-    _synthetic_demos(root / "demos")
+    synthetic_demos(root / "demos")
     return save_checkpoint(
         root / "init.pt",
         Checkpoint(

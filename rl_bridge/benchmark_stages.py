@@ -23,8 +23,12 @@ import torch
 
 from envs import FAMILIES
 from envs.rollout import evaluate_episodes
-from rl_bridge.benchmark import bench_finetune, random_planner, write_random_init
-from rl_bridge.data import frames_from, write_dataset
+from rl_bridge.benchmark import (
+    bench_finetune,
+    random_planner,
+    synthetic_demos,
+    write_random_init,
+)
 from rl_bridge.evaluate import CheckpointPlanner
 from rl_bridge.policy import PlannerConfig
 from rl_bridge.report import read_scalars
@@ -58,19 +62,6 @@ def bench_evaluate(
     }
 
 
-def _synthetic_dataset(directory: Path, n: int, seed: int = 0) -> None:
-    """A dataset of the real layout and size (random scenes, straight plans at 10-20 m/s)."""
-    gen = torch.Generator().manual_seed(seed)
-    net = PlannerConfig().net
-    obs = torch.randn(n, net.n_tokens, net.n_features, generator=gen)
-    obs[..., 0] = (torch.rand(n, net.n_tokens, generator=gen) < 0.7).float()
-    xs = 5.0 * torch.arange(1, 11).float() * (1 + 0.2 * torch.randn(n, 1, generator=gen))
-    lateral = 3.0 * torch.rand(n, 1, generator=gen) * torch.linspace(0, 1, 10)
-    path = torch.stack([xs, lateral], dim=-1).reshape(n, 20)
-    speed = 10.0 + 10.0 * torch.rand(n, 1, generator=gen)
-    write_dataset(directory, frames_from(obs, torch.cat([path, speed], -1), 56), {})
-
-
 def bench_epoch(frames: int = DEFAULT_FRAMES) -> dict[str, float]:
     """Seconds of one pretraining epoch of the default config (its updates, validation and
     checkpoints) on a dataset of the default size, and the default run's total projected from
@@ -78,7 +69,7 @@ def bench_epoch(frames: int = DEFAULT_FRAMES) -> dict[str, float]:
     defaults = PretrainConfig()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        _synthetic_dataset(root / "demos", frames)
+        synthetic_demos(root / "demos", frames)
         cfg = replace(
             defaults,
             data=str(root / "demos"),

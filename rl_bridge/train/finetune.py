@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
+from tensordict import TensorDictBase
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
@@ -163,19 +164,14 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 sync_weights(collector)
                 learn_s = time.monotonic() - tick - collect_s
                 step = counters["frames"]
-                log_batch(logger, batch, step, cfg.env.families)
-                log_stats(logger, stats, cfg, step)
-                _log_timing(logger, cfg, batch.numel(), collect_s, learn_s, step)
-                logger.log_scalar("train/threads", learner.tuner.threads, step)
+                _log_iteration(logger, cfg, batch, stats, (collect_s, learn_s), learner, step)
                 last = step >= cfg.collector.total_frames
                 if counters["iteration"] % cfg.eval.every == 0 or last:
                     _evaluate(run, logger, cfg, bar)
                 logger.log_scalar("time/elapsed_s", run.elapsed_s(), step)
                 run.save(run.last)
                 bar.update(1)
-                bar.set_postfix(
-                    kl=f"{stats['approx_kl_mean']:.2e}", ev=f"{stats['explained_variance']:.2f}"
-                )
+                bar.set_postfix({k: f"{stats[n]:{f}}" for k, n, f in SHOWN})
                 tick = time.monotonic()
     except CollectorError as exc:
         run.save(run.last)
@@ -205,6 +201,26 @@ def _evaluate(run: _Run, logger: TensorboardLogger, cfg: FinetuneConfig, bar: tq
         run.save(run.best, results)
     it = learner.counters["iteration"]
     bar.write(f"iter {it} frames {step}: eval success {summary(results)}")
+
+
+# (progress-bar label, iteration statistic, format)
+SHOWN = [("kl", "approx_kl_mean", ".2e"), ("ev", "explained_variance", ".2f")]
+
+
+def _log_iteration(
+    logger: TensorboardLogger,
+    cfg: FinetuneConfig,
+    batch: TensorDictBase,
+    stats: dict,
+    seconds: tuple[float, float],
+    learner: Learner,
+    step: int,
+) -> None:
+    """The batch's episodes, the update's statistics, and the iteration's (collect, learn) s."""
+    log_batch(logger, batch, step, cfg.env.families)
+    log_stats(logger, stats, cfg, step)
+    _log_timing(logger, cfg, batch.numel(), *seconds, step)
+    logger.log_scalar("train/threads", learner.tuner.threads, step)
 
 
 def _log_timing(

@@ -176,6 +176,107 @@ def _checkpoint(
     )
 
 
+# (progress-bar label, validation metric, decimals)
+SHOWN = [("val_loss", "loss", 3), ("ade", "ade", 2), ("top1", "top1", 2)]
+
+
+def _frames(cfg: PretrainConfig) -> tuple[TensorDict, TensorDict]:
+    """(train, validation) frames of ``data`` and the aggregated datasets, layout checked."""
+    dataset = DemoDataset.load(cfg.data)
+    if cfg.aggregate:
+        dataset = DemoDataset.concat([dataset, *map(DemoDataset.load, cfg.aggregate)])
+    dataset.check_layout((cfg.planner.net.n_tokens, cfg.planner.net.n_features), PLAN_DIM)
+    return dataset.split(cfg.val_fraction, cfg.seed)
+
+
+def _resume(
+    last_path: Path,
+    planner: BridgePlanner,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    counters: dict[str, int],
+) -> float:
+    """Restore ``last_path`` into the run's objects and counters; returns its best val loss."""
+    if not last_path.exists():
+        raise CheckpointError(f"--resume: {last_path} does not exist")
+    ckpt = load_checkpoint(last_path, kind=CHECKPOINT_KIND)
+    planner.load_state_dict(ckpt.model)
+    optimizer.load_state_dict(ckpt.optimizer)
+    scheduler.load_state_dict(ckpt.extra["scheduler"])
+    counters.update(ckpt.counters)
+    restore_rng(ckpt.rng)
+    return ckpt.extra["best_val_loss"]
+
+
+LOSS_SCALARS = {"total": "loss", "bridge_l1": "loss_bridge", "anchor_ce": "loss_cls"}
+
+
+def _update(
+    cfg: PretrainConfig,
+    planner: BridgePlanner,
+    optimizer: torch.optim.Optimizer,
+    guard: NonFiniteGuard,
+    batch: TensorDict,
+) -> tuple[dict[str, torch.Tensor], bool]:
+    """One imitation update on a minibatch: (its losses, whether the optimiser stepped)."""
+    obs = swap_ego_motion(batch["observation"], cfg.ego_motion_swap, torch.default_generator)
+    losses = planner.il_loss(obs, planner.target(batch))
+    optimizer.zero_grad(set_to_none=True)
+    losses["loss"].backward()
+    stepped = guard.check(losses["loss"], planner.parameters(), cfg.optim.grad_clip)
+    if stepped:
+        optimizer.step()
+    return losses, stepped
+
+
+def _keep_last_good(epoch: int, loss: float, last_path: Path) -> None:
+    warnings.warn(
+        f"epoch {epoch}: validation loss {loss}; the last good checkpoint is kept ({last_path} "
+        "is not overwritten)",
+        RuntimeWarning,
+        stacklevel=1,
+    )
+
+
+def _log(logger: TensorboardLogger, scalars: dict[str, float], step: int) -> None:
+    for name, value in scalars.items():
+        logger.log_scalar(name, value, step)
+
+
+def _steps_per_epoch(cfg: PretrainConfig, train: TensorDict) -> int:
+    return -(-train.batch_size[0] // cfg.optim.batch_size)
+
+
+def _train_epoch(
+    cfg: PretrainConfig,
+    planner: BridgePlanner,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    guard: NonFiniteGuard,
+    tuner: ThreadTuner,
+    logger: TensorboardLogger,
+    train: TensorDict,
+    counters: dict[str, int],
+) -> None:
+    """One shuffled pass of updates; the scheduler steps by fractions of an epoch."""
+    steps_per_epoch = _steps_per_epoch(cfg, train)
+    epoch = counters["epoch"]
+    for i, batch in enumerate(minibatches(train, cfg.optim.batch_size, torch.default_generator)):
+        with tuner.timed():
+            losses, stepped = _update(cfg, planner, optimizer, guard, batch)
+        scheduler.step(epoch + (i + 1) / steps_per_epoch)
+        counters["step"] += 1
+        if counters["step"] % cfg.log_every == 0 or not stepped:
+            scalars = {
+                **{f"losses/{k}": losses[n].item() for k, n in LOSS_SCALARS.items()},
+                "train/lr": optimizer.param_groups[0]["lr"],
+                "train/grad_norm": guard.last_grad_norm,
+                "train/skipped_updates": guard.skipped,
+                "train/threads": tuner.threads,
+            }
+            _log(logger, scalars, counters["step"])
+
+
 def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     """Run (or resume) pretraining; returns the path of the best checkpoint."""
     tuner = ThreadTuner(cfg.threads, cfg.adapt_threads)
@@ -185,11 +286,7 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     if not resume and last_path.exists():
         raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
     seed_everything(cfg.seed)
-    dataset = DemoDataset.load(cfg.data)
-    if cfg.aggregate:
-        dataset = DemoDataset.concat([dataset, *map(DemoDataset.load, cfg.aggregate)])
-    dataset.check_layout((cfg.planner.net.n_tokens, cfg.planner.net.n_features), PLAN_DIM)
-    train, val = dataset.split(cfg.val_fraction, cfg.seed)
+    train, val = _frames(cfg)
     planner = _build(cfg, train)
     optimizer = torch.optim.AdamW(
         planner.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay
@@ -200,72 +297,30 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     counters = {"epoch": 0, "step": 0}
     best = float("inf")
     if resume:
-        if not last_path.exists():
-            raise CheckpointError(f"--resume: {last_path} does not exist")
-        ckpt = load_checkpoint(last_path, kind=CHECKPOINT_KIND)
-        planner.load_state_dict(ckpt.model)
-        optimizer.load_state_dict(ckpt.optimizer)
-        scheduler.load_state_dict(ckpt.extra["scheduler"])
-        counters.update(ckpt.counters)
-        best = ckpt.extra["best_val_loss"]
-        restore_rng(ckpt.rng)
+        best = _resume(last_path, planner, optimizer, scheduler, counters)
     save_config(cfg, run)
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
     guard = NonFiniteGuard(cfg.optim.nonfinite_patience, last_path)
-    steps_per_epoch = -(-train.batch_size[0] // cfg.optim.batch_size)
+    steps_per_epoch = _steps_per_epoch(cfg, train)
+    n_params = sum(p.numel() for p in planner.parameters())
     print(
-        f"pretrain: {train.batch_size[0]} train / {val.batch_size[0]} val frames, "
-        f"{sum(p.numel() for p in planner.parameters())} parameters, "
-        f"{cfg.optim.epochs} epochs x {steps_per_epoch} updates",
+        f"pretrain: {train.batch_size[0]} train / {val.batch_size[0]} val frames, {n_params} "
+        f"parameters, {cfg.optim.epochs} epochs x {steps_per_epoch} updates",
         flush=True,
     )
     bar = tqdm(total=cfg.optim.epochs, initial=counters["epoch"], desc="pretrain", unit="epoch")
     start = time.monotonic()
     try:
         while counters["epoch"] < cfg.optim.epochs:
-            epoch = counters["epoch"]
-            for i, batch in enumerate(
-                minibatches(train, cfg.optim.batch_size, torch.default_generator)
-            ):
-                with tuner.timed():
-                    obs = swap_ego_motion(
-                        batch["observation"], cfg.ego_motion_swap, torch.default_generator
-                    )
-                    losses = planner.il_loss(obs, planner.target(batch))
-                    loss = losses["loss"]
-                    optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
-                    stepped = guard.check(loss, planner.parameters(), cfg.optim.grad_clip)
-                    if stepped:
-                        optimizer.step()
-                scheduler.step(epoch + (i + 1) / steps_per_epoch)
-                counters["step"] += 1
-                if counters["step"] % cfg.log_every == 0 or not stepped:
-                    step = counters["step"]
-                    logger.log_scalar("losses/total", loss.item(), step)
-                    logger.log_scalar("losses/bridge_l1", losses["loss_bridge"].item(), step)
-                    logger.log_scalar("losses/anchor_ce", losses["loss_cls"].item(), step)
-                    logger.log_scalar("train/lr", optimizer.param_groups[0]["lr"], step)
-                    logger.log_scalar("train/grad_norm", guard.last_grad_norm, step)
-                    logger.log_scalar("train/skipped_updates", guard.skipped, step)
-                    logger.log_scalar("train/threads", tuner.threads, step)
+            _train_epoch(cfg, planner, optimizer, scheduler, guard, tuner, logger, train, counters)
             counters["epoch"] += 1
             metrics = validate(planner, val, cfg.val_batch, cfg.val_plan_frames)
-            for k, v in metrics.items():
-                logger.log_scalar(f"val/{k}", v, counters["step"])
-            logger.log_scalar("train/elapsed_s", time.monotonic() - start, counters["step"])
+            scalars = {f"val/{k}": v for k, v in metrics.items()}
+            _log(logger, {**scalars, "train/elapsed_s": time.monotonic() - start}, counters["step"])
             bar.update(1)
-            shown = {"val_loss": f"{metrics['loss']:.3f}", "ade": f"{metrics['ade']:.2f}"}
-            if "top1" in metrics:
-                shown["top1"] = f"{metrics['top1']:.2f}"
-            bar.set_postfix(shown)
+            bar.set_postfix({k: f"{metrics[m]:.{d}f}" for k, m, d in SHOWN if m in metrics})
             if not math.isfinite(metrics["loss"]):
-                warnings.warn(
-                    f"epoch {counters['epoch']}: validation loss {metrics['loss']}; the last good "
-                    f"checkpoint is kept ({last_path} is not overwritten)",
-                    RuntimeWarning,
-                    stacklevel=1,
-                )
+                _keep_last_good(counters["epoch"], metrics["loss"], last_path)
                 continue
             improved = metrics["loss"] < best
             best = min(best, metrics["loss"])
