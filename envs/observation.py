@@ -1,20 +1,25 @@
 """Fixed-shape numpy observation: the ego token and the nearest other vehicles, in the ego frame.
 
-Layout: float32 array (N_TOKENS, N_FEATURES) = (11, 8). Row 0 is the ego, rows 1..10 the nearest
+Layout: float32 array (N_TOKENS, N_FEATURES) = (11, 9). Row 0 is the ego, rows 1..10 the nearest
 other vehicles within range (sorted by Euclidean distance, nearest first), zero rows when absent.
 Feature 0 is always presence (1.0 / 0.0; the ego row is always 1).
 
 Ego row:      presence, speed / V_SCALE, cos psi, sin psi, lateral offset / LANE_WIDTH,
-              remaining route / route_length, remaining time / time_limit, acceleration / A_SCALE
+              remaining route / route_length, remaining time / time_limit, acceleration / A_SCALE,
+              0 (feature 8 is the vehicle rows')
 Vehicle rows: presence, dx / X_SCALE, dy / Y_SCALE, dvx / V_SCALE, dvy / V_SCALE,
-              cos dpsi, sin dpsi, oncoming flag (1.0 if it drives against the ego's direction)
+              cos dpsi, sin dpsi, oncoming flag (1.0 if it drives against the ego's direction),
+              acceleration / A_SCALE (its brake lights)
 
 psi is the ego heading relative to the road, lateral offset is measured from the ego lane centre
 (+1 = centred in the oncoming lane), dx/dy/dvx/dvy are relative position/velocity in the ego frame
 (x forward, y left) and dpsi the relative heading, all angles counter-clockwise (left) positive.
 Vehicles count when -RANGE_BEHIND <= dx <= RANGE_AHEAD: 500 m ahead covers an oncoming vehicle
 closing at 55 m/s for the ~9 s a full overtake from behind a slow lead can take.
-Every value is clipped to [-OBS_BOUND, OBS_BOUND] so the space is bounded.
+A vehicle's acceleration is observed because the expert's choice depends on it: it follows a
+column that is braking to a stop and passes one that stands or moves off (issue 35). Without it a
+column at 3 m/s looked the same whether the expert followed or passed it, and the imitator crept
+behind parked cars. Every value is clipped to [-OBS_BOUND, OBS_BOUND] so the space is bounded.
 
 Computed with numpy from the vehicles' states: highway-env's Kinematics observation builds a pandas
 DataFrame every step, which dominates its step time.
@@ -34,7 +39,7 @@ if TYPE_CHECKING:
     from envs.overtaking import OvertakingEnv
 
 N_TOKENS = 11
-N_FEATURES = 8
+N_FEATURES = 9
 X_SCALE = 100.0  # [m]
 Y_SCALE = 10.0  # [m]
 V_SCALE = 30.0  # [m/s]
@@ -47,18 +52,25 @@ EGO_LATERAL = 4  # ego-row feature: lateral offset from the ego lane centre [lan
 EGO_ACCEL = 7  # ego-row feature: acceleration / A_SCALE
 
 
-def encode(ego: np.ndarray, others: np.ndarray, route_left: float, time_left: float) -> np.ndarray:
+def encode(
+    ego: np.ndarray,
+    others: np.ndarray,
+    route_left: float,
+    time_left: float,
+    accels: np.ndarray | None = None,
+) -> np.ndarray:
     """Build the observation from raw states.
 
     ego: (6,) world [x, y, vx, vy, heading, acceleration] in m, m/s, rad, m/s^2.
     others: (M, 5) world [x, y, vx, vy, heading] of the other vehicles.
     route_left, time_left: remaining fractions of the route and of the time limit.
+    accels: (M,) their accelerations along their headings [m/s^2] (None: zeros).
     Returns (N_TOKENS, N_FEATURES) float32.
     """
     obs = np.zeros((N_TOKENS, N_FEATURES), dtype=np.float32)
     x, y, vx, vy, h, acc = ego
     c, s = np.cos(h), np.sin(h)
-    obs[0] = (
+    obs[0, :8] = (
         1.0,
         np.hypot(vx, vy) / V_SCALE,
         c,
@@ -87,6 +99,8 @@ def encode(ego: np.ndarray, others: np.ndarray, route_left: float, time_left: fl
             obs[1 : n + 1, 5] = np.cos(dh)
             obs[1 : n + 1, 6] = -np.sin(dh)
             obs[1 : n + 1, 7] = np.cos(sel[:, 4]) * c + np.sin(sel[:, 4]) * s < 0.0
+            if accels is not None:
+                obs[1 : n + 1, 8] = accels[keep][order] / A_SCALE
     np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
     return obs
 
@@ -108,4 +122,10 @@ class TokenObservation(ObservationType):
     def observe(self) -> np.ndarray:
         env = self.env
         ego, others = env.vehicle_states()
-        return encode(ego, others, env.route_left_fraction(), env.time_left_fraction())
+        return encode(
+            ego,
+            others,
+            env.route_left_fraction(),
+            env.time_left_fraction(),
+            env.other_accelerations(),
+        )

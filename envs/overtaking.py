@@ -8,7 +8,7 @@ Geometry and scenario parameters: ``envs.scenario``; metric definitions: ``envs.
 Action: highway-env ``ContinuousAction`` [acceleration, steering] in [-1, 1]^2 (mapped to
 +-6 m/s^2 and +-pi/4 rad) at the control frequency, 10 Hz, simulated at 10 Hz. ``PlanEnv``
 (envs.wrappers) drives it with plans through the tracking controller.
-Observation: ``envs.observation`` tokens (11, 8) by default; ``observation={"type": "Kinematics"}``
+Observation: ``envs.observation`` tokens (11, 9) by default; ``observation={"type": "Kinematics"}``
 gives highway-env's stock observation of the same scene (for benchmarks).
 
 Other vehicles follow the scenario's ``traffic`` models (``envs.traffic``): ``scripted`` (every
@@ -376,5 +376,5 @@ class OvertakingEnv(AbstractEnv):
 
     def other_accelerations(self) -> np.ndarray:
         """(M,) [m/s^2] each other vehicle's acceleration over the last step, rows as in
-        ``vehicle_states`` (privileged: the observation has no accelerations of others)."""
+        ``vehicle_states`` (the observation's brake lights; the expert's braking-lead rule)."""
         return np.array([v.action["acceleration"] for v in self._others], dtype=np.float64)

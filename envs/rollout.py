@@ -1,9 +1,9 @@
 """Closed-loop evaluation of a planner on scenario families, over worker processes.
 
-A planner is any callable ``planner(obs, env) -> plan``: obs the (11, 8) observation, env the
+A planner is any callable ``planner(obs, env) -> plan``: obs the (11, 9) observation, env the
 ``PlanEnv`` (privileged planners read the true state through it, learned ones ignore it), plan a
 (21,) array. If it has a ``reset()`` method, it is called before every episode; if it has
-``plan_batch(obs (n, 11, 8)) -> (n, 21)`` (it needs no privileged state), each worker drives
+``plan_batch(obs (n, 11, 9)) -> (n, 21)`` (it needs no privileged state), each worker drives
 up to POOL episodes at once with one call per plan step. The caller passes a picklable
 zero-argument ``planner_factory`` (a module-level function or a ``functools.partial``); each
 worker process calls it once, so a learned planner loads its checkpoint once per worker. Workers
@@ -50,7 +50,7 @@ class BatchPlanner(Planner, Protocol):
     """A planner that needs only observations, so many episodes can share one call."""
 
     def plan_batch(self, obs: np.ndarray) -> np.ndarray:
-        """obs (n, 11, 8) -> plans (n, 21)."""
+        """obs (n, 11, 9) -> plans (n, 21)."""
         ...
 
 

@@ -14,7 +14,7 @@ viewer sees what the planner intended and how the car followed it.
 
 ``make_torchrl_env`` wraps a PlanEnv in torchrl's ``GymWrapper`` with an info reader whose specs
 cover ``INFO_SPEC_KEYS`` (the metrics' inputs) and ``("rewards", term)``, so a collector's
-tensordict carries "observation" (11, 8), "action" (21,), "reward" (1,), "done", "terminated",
+tensordict carries "observation" (11, 9), "action" (21,), "reward" (1,), "done", "terminated",
 "truncated" and those info entries. It is a plain module-level function, so
 ``functools.partial(make_torchrl_env, family, seed=...)`` pickles into collector workers.
 """

@@ -126,7 +126,7 @@ class CheckpointPlanner:
 
     @torch.no_grad()
     def plan_batch(self, obs: np.ndarray) -> np.ndarray:
-        """obs (n, 11, 8) -> plans (n, 21), in chunks of PLAN_CHUNK rows, the last one padded.
+        """obs (n, 11, 9) -> plans (n, 21), in chunks of PLAN_CHUNK rows, the last one padded.
 
         A CPU matmul rounds a row differently with the number of rows beside it, so a plan
         would depend on which episodes happen to run with it; at a fixed chunk size it does

@@ -25,7 +25,7 @@ SCENE_EPISODES = 4  # per family: 872 scenes with the default families, planned 
 
 @dataclass(frozen=True)
 class Scenes:
-    """Observations (n, 11, 8) and the expert's target speed [m/s] in each, (n,)."""
+    """Observations (n, 11, 9) and the expert's target speed [m/s] in each, (n,)."""
 
     observation: np.ndarray
     expert_speed: np.ndarray

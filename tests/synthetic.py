@@ -28,7 +28,7 @@ def tiny_planner() -> PlannerConfig:
 def demo_frames(n: int = 320) -> TensorDict:
     """n frames in episodes of 16: lateral offset follows feature 1 of row 1, speed row 0's 2."""
     gen = torch.Generator().manual_seed(0)
-    obs = torch.randn(n, 11, 8, generator=gen)
+    obs = torch.randn(n, 11, 9, generator=gen)
     obs[..., 0] = 1.0
     xs = torch.arange(1, 11).float() * 5.0
     lateral = obs[:, 1, 1:2].sign() * 3.5 * (xs / 50.0)
@@ -38,7 +38,7 @@ def demo_frames(n: int = 320) -> TensorDict:
 
 
 def random_obs(b: int) -> torch.Tensor:
-    """(b, 11, 8) random observations with every row present."""
-    obs = torch.randn(b, 11, 8)
+    """(b, 11, 9) random observations with every row present."""
+    obs = torch.randn(b, 11, 9)
     obs[..., 0] = 1.0
     return obs

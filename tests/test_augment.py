@@ -9,7 +9,7 @@ from rl_bridge.train.augment import swap_ego_motion
 
 
 def _obs(n: int = 4000) -> torch.Tensor:
-    obs = torch.randn(n, 11, 8, generator=torch.Generator().manual_seed(1))
+    obs = torch.randn(n, 11, 9, generator=torch.Generator().manual_seed(1))
     obs[:, 0, EGO_SPEED] = torch.arange(n, dtype=torch.float32)  # distinct speeds: swaps show
     return obs
 
@@ -21,7 +21,7 @@ def test_swaps_only_ego_speed_and_acceleration_of_the_share_asked():
     assert torch.equal(obs, before)  # the batch itself is left alone
     moved = out[:, 0, EGO_SPEED] != obs[:, 0, EGO_SPEED]
     assert 0.27 < moved.float().mean() < 0.33
-    other = torch.ones(8, dtype=torch.bool)
+    other = torch.ones(obs.shape[-1], dtype=torch.bool)
     other[[EGO_SPEED, EGO_ACCEL]] = False
     assert torch.equal(out[:, 0, other], obs[:, 0, other])
     assert torch.equal(out[:, 1:], obs[:, 1:])

@@ -33,7 +33,7 @@ def test_torchrl_check_env_specs(family):
     td = env.rollout(3, break_when_any_done=False)
     for key in INFO_SPEC_KEYS:
         assert ("next", key) in td.keys(include_nested=True)
-    assert td["observation"].shape == (3, 11, 8) and td["action"].shape == (3, 21)
+    assert td["observation"].shape == (3, 11, 9) and td["action"].shape == (3, 21)
     assert ("next", "rewards", "progress") in td.keys(include_nested=True)
     assert td["next", "family_id"].eq(FAMILIES.index(family)).all()
 
@@ -43,7 +43,7 @@ def test_torchrl_env_factory_pickles():
         make_torchrl_env, "clear", seed=0, episode_seeds=seeds("rl_train", 4)
     )
     env = pickle.loads(pickle.dumps(factory))()
-    assert env.observation_spec["observation"].shape == (11, 8)
+    assert env.observation_spec["observation"].shape == (11, 9)
 
 
 def test_scenario_yaml_rejects_unknown_key(tmp_path):

@@ -45,7 +45,7 @@ def test_loss_goes_down_and_checkpoint_plans(demos, tmp_path):
     assert load_checkpoint(best).extra["val"]["loss"] < load_checkpoint(early).extra["val"]["loss"]
     cfg = from_dict(PretrainConfig, last.config)
     planner = BridgePlanner.from_state_dict(cfg.planner, load_checkpoint(best).model)
-    plans = planner.plan(torch.zeros(3, 11, 8))
+    plans = planner.plan(torch.zeros(3, 11, 9))
     assert plans.shape == (3, 21) and torch.isfinite(plans).all()
 
 

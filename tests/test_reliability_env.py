@@ -65,7 +65,7 @@ def test_plan_env_survives_any_plan(plan_envs, family, seed, plans):
         obs, reward, terminated, truncated, info = env.step(plan)
         flags = _expected(plan)
         counts += flags
-        assert obs.shape == (11, 8) and obs.dtype == np.float32
+        assert obs.shape == (11, 9) and obs.dtype == np.float32
         assert np.isfinite(obs).all() and np.isfinite(reward)
         assert info["plan_sanitized"] == any(flags)
         assert (info["plans_nonfinite"], info["plans_clipped"]) == tuple(counts)

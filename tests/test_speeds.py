@@ -24,7 +24,7 @@ DEFAULT_CHECKPOINT = Path(
 
 def test_stop_and_go_scenes_slow_the_expert_behind_the_braking_column():
     scenes = expert_scenes(("stop-and-go",), episodes=3)
-    assert scenes.observation.shape == (len(scenes.expert_speed), 11, 8)
+    assert scenes.observation.shape == (len(scenes.expert_speed), 11, 9)
     assert scenes.expert_speed.min() < 5 and scenes.expert_speed.max() > 20
     again = expert_scenes(("stop-and-go",), episodes=3)
     np.testing.assert_array_equal(scenes.observation, again.observation)
@@ -38,7 +38,7 @@ def test_reachable_speeds_are_the_deterministic_plans(tmp_path):
         [*TINY_PLANNER, f"data={demos}", f"out={tmp_path / 'run'}", "optim.epochs=1", "threads=1"],
     )
     checkpoint = pretrain(cfg)
-    obs = np.random.default_rng(0).normal(size=(37, 11, 8)).astype(np.float32)
+    obs = np.random.default_rng(0).normal(size=(37, 11, 9)).astype(np.float32)
     scenes = Scenes(obs, np.linspace(0, 25, 37), "random")
     found = reachable_speeds(CheckpointPlanner(checkpoint), scenes)
     with torch.no_grad():

@@ -17,7 +17,7 @@ class NetConfig:
     """
 
     n_tokens: int = param(11, "observation rows: the ego first, then the nearest vehicles", ge=1)
-    n_features: int = param(8, "features per observation row; feature 0 is presence (1/0)", ge=1)
+    n_features: int = param(9, "features per observation row; feature 0 is presence (1/0)", ge=1)
     d_model: int = param(64, "token width of every network", ge=8)
     heads: int = param(4, "attention heads; must divide d_model", ge=1)
     mlp_ratio: int = param(2, "hidden width of the feed-forward blocks, in units of d_model", ge=1)

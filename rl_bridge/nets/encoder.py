@@ -2,7 +2,7 @@
 
 Shapes:
     B: batch, N: observation rows (n_tokens, 11: the ego then the nearest vehicles),
-    F: features per row (n_features, 8; feature 0 is presence), d: d_model.
+    F: features per row (n_features, 9; feature 0 is presence), d: d_model.
     obs: (B, N, F) float32; Scene.tokens: (B, N, d); Scene.mask: (B, N) bool, True where present;
     Scene.bias: (B, 1, 1, N), the mask as an additive attention bias (0 or -inf).
 """
