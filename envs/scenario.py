@@ -28,11 +28,11 @@ are only evaluated. How to write one: docs/scenarios.md.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
-from omegaconf import OmegaConf
+import yaml
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
 LANE_WIDTH = 4.0  # [m]
@@ -48,6 +48,39 @@ STOP_MARGIN = 5.0  # [m]
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
 ROLES = ("demo", "train", "held_out")
 TRAFFIC_MODELS = ("scripted", "idm")
+# Physical bounds of every number, [low, high] inclusive (a range's both ends): they keep an
+# episode small and finite (at most 10 vehicles per role, 5 simulated minutes) and its scene
+# drivable, and they refuse NaN and inf.
+BOUNDS: dict[str, tuple[float, float]] = {
+    "route_length": (50.0, 5_000.0),
+    "time_limit": (1.0, 300.0),
+    "speed_limit": (1.0, 40.0),
+    "ego_speed": (0.0, 40.0),
+    "ego_lateral_offset": (0.0, LANE_WIDTH / 2),
+    "ego_heading_error": (0.0, 0.3),
+    "ego_pull_out": (0.0, LANE_WIDTH),
+    "ego_pull_out_heading": (0.0, 0.5),
+    "lead_count": (1, 10),
+    "lead_speed": (0.0, 40.0),
+    "lead_gap": (0.0, 1_000.0),
+    "lead_spacing": (2 * VEHICLE_LENGTH, 500.0),
+    "oncoming_count": (0, 10),
+    "oncoming_speed": (0.0, 40.0),
+    "oncoming_first_meet": (0.0, 300.0),
+    "oncoming_gap": (2 * VEHICLE_LENGTH, 1_000.0),
+    "lead_stop_at": (0.0, 300.0),
+    "lead_stop_duration": (0.0, 300.0),
+    "lead_stop_decel": (0.1, 10.0),
+    "lead_start_accel": (0.1, 10.0),
+    "oncoming_surge": (0.0, 20.0),
+    "oncoming_surge_accel": (0.1, 10.0),
+    "oncoming_surge_trigger": (0.1, LANE_WIDTH),
+    "traffic.lead_speed_period": (0.0, 300.0),
+    **{
+        f"reward.{k}": (-1_000.0, 1_000.0)
+        for k in ("progress", "collision", "offroad", "oncoming_lane", "jerk", "completion")
+    },
+}
 
 
 class ScenarioError(ValueError):
@@ -220,11 +253,30 @@ def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
         raise ScenarioError(f"field '{name}': {value!r} is not one of {', '.join(allowed)}")
 
 
+def _check_bounds(cfg: ScenarioConfig) -> None:
+    """Every number is a finite value (or range) within its physical bounds."""
+    for key, (low, high) in BOUNDS.items():
+        value = cfg
+        for part in key.split("."):
+            value = getattr(value, part)
+        values = value if isinstance(value, tuple) else (value,)
+        kind = int if isinstance(low, int) else float
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not low <= v <= high:
+                raise ScenarioError(
+                    f"field '{key}': must be within [{low}, {high}] ({kind.__name__}), "
+                    f"got {list(values) if isinstance(value, tuple) else value}"
+                )
+            if kind is int and v != int(v):
+                raise ScenarioError(f"field '{key}': must be whole numbers, got {list(values)}")
+
+
 def validate(cfg: ScenarioConfig) -> None:
     """Raise ScenarioError when a scenario is malformed or could be finished without overtaking."""
     for f in fields(cfg):
         if isinstance(getattr(cfg, f.name), tuple):
             _check_range(f.name, getattr(cfg, f.name))
+    _check_bounds(cfg)
     _check_choice("role", cfg.role, ROLES)
     _check_choice("traffic.leads", cfg.traffic.leads, TRAFFIC_MODELS)
     _check_choice("traffic.oncoming", cfg.traffic.oncoming, TRAFFIC_MODELS)
@@ -235,8 +287,6 @@ def validate(cfg: ScenarioConfig) -> None:
 
 def _check_traffic(cfg: ScenarioConfig) -> None:
     """The driver models and their options fit together."""
-    if cfg.traffic.lead_speed_period < 0:
-        raise ScenarioError("field 'traffic.lead_speed_period': must be >= 0 [s]")
     if cfg.traffic.leads == "idm" and cfg.lead_speed[0] <= 0:
         raise ScenarioError(
             "field 'traffic.leads': idm leads need lead_speed low > 0 (parked leads are scripted)"
@@ -246,32 +296,12 @@ def _check_traffic(cfg: ScenarioConfig) -> None:
             raise ScenarioError("field 'lead_stop': a stopping column is scripted (traffic.leads)")
         if cfg.lead_speed[0] <= 0:
             raise ScenarioError("field 'lead_stop': needs a moving column, lead_speed low > 0")
-        for name in ("lead_stop_decel", "lead_start_accel"):
-            if not getattr(cfg, name) > 0:
-                raise ScenarioError(f"field '{name}': must be positive, got {getattr(cfg, name)}")
-    if cfg.oncoming_surge[1] > 0:
-        if cfg.traffic.oncoming != "scripted":
-            raise ScenarioError("field 'oncoming_surge': surging drivers are scripted")
-        if not cfg.oncoming_surge_accel > 0:
-            raise ScenarioError(
-                f"field 'oncoming_surge_accel': must be positive, got {cfg.oncoming_surge_accel}"
-            )
-        if not 0 < cfg.oncoming_surge_trigger <= LANE_WIDTH:
-            raise ScenarioError(
-                "field 'oncoming_surge_trigger': must be in (0, 4] m (from the ego lane centre "
-                f"to the oncoming lane centre), got {cfg.oncoming_surge_trigger}"
-            )
+    if cfg.oncoming_surge[1] > 0 and cfg.traffic.oncoming != "scripted":
+        raise ScenarioError("field 'oncoming_surge': surging drivers are scripted")
 
 
 def _check_solvable(cfg: ScenarioConfig) -> None:
     """Every sampled scene can be solved, and only by overtaking."""
-    if cfg.lead_count[0] < 1:
-        raise ScenarioError("field 'lead_count': low must be >= 1, every family has a lead")
-    if cfg.lead_spacing[0] < 2 * VEHICLE_LENGTH:
-        raise ScenarioError("field 'lead_spacing': low must leave room between leads (>= 10 m)")
-    for name in ("route_length", "time_limit", "speed_limit"):
-        if not getattr(cfg, name) > 0:
-            raise ScenarioError(f"field '{name}': must be positive, got {getattr(cfg, name)}")
     if cfg.lead_speed[1] > cfg.speed_limit:
         raise ScenarioError(
             f"field 'lead_speed': high {cfg.lead_speed[1]} m/s exceeds speed_limit "
@@ -295,15 +325,11 @@ def _check_solvable(cfg: ScenarioConfig) -> None:
 
 def _check_start(cfg: ScenarioConfig) -> None:
     """The ego starts on the road: in its lane, or pulled out no further than the oncoming lane."""
-    if math.isnan(cfg.ego_lateral_offset) or cfg.ego_lateral_offset > LANE_WIDTH / 2:
-        raise ScenarioError("field 'ego_lateral_offset': must stay inside the ego lane (<= 2 m)")
     if cfg.ego_lateral_offset + cfg.ego_pull_out[1] > LANE_WIDTH:
         raise ScenarioError(
             "field 'ego_pull_out': high plus ego_lateral_offset must stay on the road, at most "
             f"the oncoming lane's centre (<= {LANE_WIDTH:.0f} m)"
         )
-    if cfg.ego_pull_out_heading[1] > 0.5:
-        raise ScenarioError("field 'ego_pull_out_heading': high must be <= 0.5 rad")
 
 
 def _is_path(spec: str | Path) -> bool:
@@ -316,11 +342,21 @@ def _read(path: Path) -> ScenarioConfig:
         raise ScenarioError(f"{path}: no such scenario file")
     try:
         raw = OmegaConf.load(path)
+        if not isinstance(raw, DictConfig) or not raw:
+            raise ScenarioError(
+                "must be a mapping of scenario fields (docs/scenarios.md), got "
+                + ("an empty file" if not raw else type(OmegaConf.to_object(raw)).__name__)
+            )
         if raw.get("name", path.stem) != path.stem:
             raise ScenarioError(f"field 'name': {raw.name!r} differs from the file name")
         raw.name = path.stem
         merged = OmegaConf.merge(OmegaConf.structured(ScenarioConfig), raw)
         return OmegaConf.to_object(merged)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        reason = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(f"{path}:{where}: not valid YAML ({reason})") from None
     except ConfigKeyError as exc:
         parent = exc.full_key.rpartition(".")[0]
         known = [f.name for f in fields(_nested(parent))]
@@ -329,9 +365,22 @@ def _read(path: Path) -> ScenarioConfig:
         ) from None
     except OmegaConfBaseException as exc:
         reason = str(exc).splitlines()[0]
-        raise ScenarioError(f"{path}: field '{exc.full_key}': {reason}") from None
+        key = exc.full_key or _culprit(raw)
+        raise ScenarioError(f"{path}: field '{key}': {reason}") from None
     except ScenarioError as exc:
         raise ScenarioError(f"{path}: {exc}") from None
+
+
+def _culprit(raw: DictConfig) -> str:
+    """The top-level field a failed merge came from (omegaconf names none when a whole group,
+    or a range, is given a value of the wrong shape)."""
+    schema = OmegaConf.structured(ScenarioConfig)
+    for key in raw:
+        try:
+            OmegaConf.merge(schema, {key: raw[key]})
+        except OmegaConfBaseException:
+            return str(key)
+    return ""
 
 
 def _nested(key: str) -> type:
@@ -343,12 +392,27 @@ def _nested(key: str) -> type:
 
 def discover(directory: Path = SCENARIO_DIR) -> dict[str, Path]:
     """Family name -> YAML for every file at the top level of ``directory``, ordered by role
-    (demo, train, held_out), then name."""
-    found = {p.stem: (_read(p).role, p) for p in sorted(directory.glob("*.yaml"))}
-    order = sorted(found, key=lambda n: (ROLES.index(found[n][0]), n))
-    return {name: found[name][1] for name in order}
+    (demo, train, held_out, then malformed files), then name."""
+    roles = discover_roles(directory)
+    found = sorted(directory.glob("*.yaml"))
+    rank = {p.stem: ROLES.index(roles[p.stem]) if p.stem in roles else len(ROLES) for p in found}
+    return {p.stem: p for p in sorted(found, key=lambda p: (rank[p.stem], p.stem))}
 
 
+def discover_roles(directory: Path = SCENARIO_DIR) -> dict[str, str]:
+    """Family name -> role of every well-formed file in ``directory``. A malformed file is left
+    out here and refused, with its error, only where its family is used: it fails no other
+    script."""
+    roles = {}
+    for path in sorted(directory.glob("*.yaml")):
+        try:
+            roles[path.stem] = _read(path).role
+        except ScenarioError:
+            continue
+    return roles
+
+
+FAMILY_ROLES = discover_roles()
 FAMILY_FILES = discover()
 FAMILIES = tuple(FAMILY_FILES)
 

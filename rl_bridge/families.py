@@ -9,7 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from envs.scenario import FAMILIES, ROLES, ScenarioConfig, ScenarioError, family_name, load_scenario
+from envs.scenario import (
+    FAMILY_ROLES,
+    ROLES,
+    ScenarioConfig,
+    ScenarioError,
+    family_name,
+    load_scenario,
+)
 from rl_bridge.errors import ConfigError
 
 TRAINABLE = ("demo", "train")
@@ -33,7 +40,7 @@ def load_families(
         except ScenarioError as exc:
             raise ConfigError(f"config key '{key}': {exc}") from None
         if scenario.role not in roles:
-            allowed = [f for f in FAMILIES if load_scenario(f).role in roles]
+            allowed = [f for f, role in FAMILY_ROLES.items() if role in roles]
             raise ConfigError(
                 f"config key '{key}': {family_name(spec)!r} has role {scenario.role}; "
                 f"{WHY.get(roles, 'allowed roles: ' + ', '.join(roles))} "
