@@ -18,7 +18,8 @@ import os
 import pickle
 import random
 import tempfile
-import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,7 @@ import torch
 from rl_bridge.errors import CheckpointError
 
 FORMAT_VERSION = 1
+ZIP_MAGIC = b"PK\x03\x04"
 _REQUIRED = ("format_version", "kind", "model", "counters", "config")
 
 
@@ -160,6 +162,11 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> Checkpoint:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
+    with path.open("rb") as fh:
+        if fh.read(4) != ZIP_MAGIC:  # torch.save writes a zip archive; anything else is not ours
+            raise CheckpointError(
+                f"checkpoint {path} is not an rl-bridge checkpoint (not a torch.save archive)"
+            )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
@@ -170,7 +177,7 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> Checkpoint:
                 "weights-only load does not allow (only tensors and plain data are accepted)"
             ) from None
         raise CheckpointError(f"checkpoint {path} is corrupt: {reason}") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as exc:
+    except Exception as exc:  # a damaged archive fails anywhere inside torch's reader
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise CheckpointError(f"checkpoint {path} is truncated or corrupt: {reason}") from None
     if not isinstance(payload, dict) or any(k not in payload for k in _REQUIRED):
@@ -196,6 +203,34 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> Checkpoint:
         rng=payload.get("rng"),
         extra=payload.get("extra") or {},
     )
+
+
+def config_differences(saved: Any, current: Any, prefix: str = "") -> list[str]:
+    """The dotted keys at which two nested config dicts differ (a resume's saved and given)."""
+    if isinstance(saved, dict) and isinstance(current, dict):
+        keys = dict.fromkeys([*saved, *current])
+        return [
+            d
+            for k in keys
+            for d in config_differences(saved.get(k), current.get(k), f"{prefix}{k}.")
+        ]
+    if saved == current:
+        return []
+    return [f"{prefix.rstrip('.')} (saved {saved!r}, given {current!r})"]
+
+
+@contextmanager
+def same_architecture(ckpt: Checkpoint, key: str, current: dict) -> Iterator[None]:
+    """Around a resume's ``load_state_dict``: a network of another shape is refused, naming
+    the config keys under ``key`` that differ from the checkpoint's (not torch's size table)."""
+    try:
+        yield
+    except RuntimeError:
+        differ = config_differences(ckpt.config.get(key), current, f"{key}.")
+        raise CheckpointError(
+            "--resume: the checkpoint's network differs from this config's: "
+            + ("; ".join(differ) or "its parameters do not match")
+        ) from None
 
 
 def finished(last: str | Path, counter: str, target: int) -> bool:

@@ -113,6 +113,31 @@ def load_config(schema: type[T], config_file: str | Path | None, overrides: Sequ
     return _build(schema, layers, overrides)
 
 
+def load_run_config(
+    schema: type[T], config_file: str | Path | None, overrides: Sequence[str], resume: bool
+) -> T:
+    """A training script's config. With ``resume`` the run's saved ``config.yaml`` is the config,
+    never rewritten: an override is refused unless it equals the saved value, naming the keys
+    that differ (a changed setting would silently mix two runs in one)."""
+    cfg = load_config(schema, config_file, overrides)
+    saved_path = Path(cfg.out) / "config.yaml"
+    if not resume or not saved_path.is_file():
+        return cfg
+    saved = load_config(schema, saved_path, [])
+    given, kept = OmegaConf.structured(cfg), OmegaConf.structured(saved)
+    differ = []
+    for key in dict.fromkeys(item.split("=", 1)[0] for item in overrides):
+        new, old = OmegaConf.select(given, key), OmegaConf.select(kept, key)
+        if new != old:
+            differ.append(f"{key} (saved {old!r}, given {new!r})")
+    if differ:
+        raise ConfigError(
+            f"--resume: {'; '.join(differ)} differ from the run's {saved_path}; resume without "
+            "them, or start a new run in another out=DIR"
+        )
+    return saved
+
+
 def _build(schema: type[T], layers: list[Any], overrides: Sequence[str] = ()) -> T:
     """Merge the layers and the dotted overrides onto the schema, then validate."""
     try:
@@ -183,7 +208,8 @@ def make_parser(
 ) -> argparse.ArgumentParser:
     """An argparse parser with ``--config FILE`` and free ``key=value`` overrides.
 
-    Scripts may add their own flags (``--resume``) before parsing.
+    Scripts may add their own flags (``--resume``) before parsing, with
+    ``parse_intermixed_args`` so that flags and overrides come in any order.
     """
     parser = argparse.ArgumentParser(
         description=description,

@@ -199,7 +199,8 @@ def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
         )
     init = load_checkpoint(cfg.init, kind=CHECKPOINT_KIND)
     control_steps = demos.meta.get("config", {}).get("control_steps", 5)
-    save_config(cfg, run)
+    if not (run / "config.yaml").exists():
+        save_config(cfg, run)
     summary = []
     planner = cfg.init
     for r in range(cfg.rounds):

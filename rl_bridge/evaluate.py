@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from envs.observation import N_FEATURES, N_TOKENS
 from rl_bridge.actor import ActorConfig, BridgeActor
 from rl_bridge.checkpoint import Checkpoint, load_checkpoint
 from rl_bridge.config import from_dict
@@ -22,8 +23,19 @@ from rl_bridge.nets import NetConfig
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 
 
+def check_observation_layout(net: NetConfig, path: Path | str) -> None:
+    """A checkpoint's network reads the observation these envs give (an older one may not)."""
+    reads, given = (net.n_tokens, net.n_features), (N_TOKENS, N_FEATURES)
+    if reads != given:
+        raise CheckpointError(
+            f"checkpoint {path} reads observations of shape {reads}, these envs give {given} "
+            "(each vehicle's acceleration joined them, docs/scenarios.md); train it again"
+        )
+
+
 def planner_from_state(cfg: PlannerConfig, state: dict, path: Path | str) -> BridgePlanner:
     """Strict rebuild; a layout that does not match the config names the checkpoint."""
+    check_observation_layout(cfg.net, path)
     try:
         return BridgePlanner.from_state_dict(cfg, state)
     except (RuntimeError, ValueError, KeyError) as exc:
@@ -43,8 +55,10 @@ def actor_from_checkpoint(ckpt: Checkpoint, path: Path | str) -> BridgeActor | G
             planner = planner_from_state(planner_cfg, ckpt.model, path)
             return BridgeActor(planner, ActorConfig(finetune_steps=None))
         if ckpt.kind == "finetune" and ckpt.extra.get("policy") == "gaussian":
+            net = from_dict(NetConfig, ckpt.extra["net_config"])
+            check_observation_layout(net, path)
             policy = GaussianPolicy(
-                from_dict(NetConfig, ckpt.extra["net_config"]),
+                net,
                 from_dict(GaussianConfig, ckpt.extra["gaussian_config"]),
             )
             policy.load_state_dict(ckpt.model["gaussian"])

@@ -11,7 +11,7 @@ from rl_bridge.config import load_config, make_parser, run_cli
 
 def main() -> None:
     parser = make_parser(CollectConfig, __doc__.splitlines()[0], "configs/collect.yaml")
-    args = parser.parse_args()
+    args = parser.parse_intermixed_args()
     cfg = load_config(CollectConfig, args.config, args.overrides)
     print(f"dataset: {collect_demos(cfg)}")
 

@@ -7,7 +7,7 @@
 
 from __future__ import annotations
 
-from rl_bridge.config import load_config, make_parser, run_cli
+from rl_bridge.config import load_run_config, make_parser, run_cli
 from rl_bridge.train.finetune import FinetuneConfig, finetune
 
 
@@ -16,8 +16,8 @@ def main() -> None:
     parser.add_argument(
         "--resume", action="store_true", help="continue from OUT/checkpoints/last.pt"
     )
-    args = parser.parse_args()
-    cfg = load_config(FinetuneConfig, args.config, args.overrides)
+    args = parser.parse_intermixed_args()
+    cfg = load_run_config(FinetuneConfig, args.config, args.overrides, args.resume)
     print(f"best checkpoint: {finetune(cfg, resume=args.resume)}")
 
 

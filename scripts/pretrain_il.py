@@ -6,7 +6,7 @@ python scripts/pretrain_il.py --config configs/pretrain.yaml out=runs/pretrain -
 
 from __future__ import annotations
 
-from rl_bridge.config import load_config, make_parser, run_cli
+from rl_bridge.config import load_run_config, make_parser, run_cli
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
 
@@ -15,8 +15,8 @@ def main() -> None:
     parser.add_argument(
         "--resume", action="store_true", help="continue from out/checkpoints/last.pt"
     )
-    args = parser.parse_args()
-    cfg = load_config(PretrainConfig, args.config, args.overrides)
+    args = parser.parse_intermixed_args()
+    cfg = load_run_config(PretrainConfig, args.config, args.overrides, args.resume)
     best = pretrain(cfg, resume=args.resume)
     print(f"best checkpoint: {best}")
 

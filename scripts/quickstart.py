@@ -12,7 +12,7 @@ from rl_bridge.pipeline import PipelineConfig, run_pipeline
 
 def main() -> None:
     parser = make_parser(PipelineConfig, __doc__.splitlines()[0], "configs/quickstart.yaml")
-    args = parser.parse_args()
+    args = parser.parse_intermixed_args()
     run_pipeline(load_config(PipelineConfig, args.config, args.overrides))
 
 

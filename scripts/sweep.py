@@ -24,7 +24,7 @@ def main() -> None:
         help="run the jobs as Ray tasks (the same as ray.address=ADDRESS): local starts a Ray "
         "here; auto, HOST:PORT or ray://HOST:PORT joins a running cluster",
     )
-    args = parser.parse_args()
+    args = parser.parse_intermixed_args()
     overrides = [*args.overrides, *([f"ray.address={args.ray}"] if args.ray else [])]
     cfg = load_config(SweepConfig, args.config, overrides)
     if cfg.ray.address is None:

@@ -73,10 +73,22 @@ def test_missing_truncated_and_foreign_files_are_named(tmp_path):
     cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(CheckpointError, match=r"cut\.pt is truncated or corrupt"):
         load_checkpoint(cut)
-    garbage = tmp_path / "garbage.pt"
-    garbage.write_bytes(b"not a checkpoint at all")
-    with pytest.raises(CheckpointError, match=r"garbage\.pt"):
-        load_checkpoint(garbage)
+    for name, content in [
+        ("garbage.pt", b"not a checkpoint at all"),
+        ("random.pt", np.random.default_rng(0).bytes(4096)),  # once: IndexError from unpickling
+        ("text.pt", b'{"model": {}, "kind": "pretrain"}'),  # once: "carries pickled code"
+        ("empty.pt", b""),
+    ]:
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(
+            CheckpointError, match=rf"{name[:-3]}\.pt is not an rl-bridge checkpoint"
+        ):
+            load_checkpoint(tmp_path / name)
+    damaged = bytearray(good.read_bytes())
+    damaged[200:4000] = np.random.default_rng(1).bytes(3800)  # a zip archive with a broken inside
+    (tmp_path / "damaged.pt").write_bytes(bytes(damaged))
+    with pytest.raises(CheckpointError, match=r"damaged\.pt is truncated or corrupt"):
+        load_checkpoint(tmp_path / "damaged.pt")
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": torch.zeros(2)}, foreign)
     with pytest.raises(CheckpointError, match="not an rl-bridge checkpoint"):
@@ -184,3 +196,18 @@ def test_random_kills_always_leave_a_loadable_file(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         assert load_checkpoint(target).counters["step"] >= 1
+
+
+def test_a_checkpoint_of_another_observation_layout_is_refused(tmp_path):
+    """A planner trained before the observation gained the vehicles' accelerations (11 x 8)."""
+    from dataclasses import replace
+
+    from synthetic import tiny_planner
+
+    from rl_bridge.benchmark import write_random_init
+    from rl_bridge.evaluate import CheckpointPlanner
+
+    cfg = tiny_planner()
+    old = write_random_init(tmp_path, replace(cfg, net=replace(cfg.net, n_features=8)))
+    with pytest.raises(CheckpointError, match=r"reads observations of shape \(11, 8\)"):
+        CheckpointPlanner(old)

@@ -133,3 +133,28 @@ def test_collector_workers_plan_with_the_weights_last_synced(setup):
                 recomputed, _ = actor.evaluate(obs, anchor, chain)
             torch.testing.assert_close(flat.get(keys.LOG_PROB), recomputed.detach())
             break
+
+
+def test_a_worker_that_fails_to_start_stops_the_run_within_seconds(setup):
+    """A family only a worker reads (unchecked here) makes its env fail to build: the run stops
+    with the worker's error in one line, and no worker process is left behind (before, the
+    interpreter waited for the idle one at exit, forever)."""
+    import multiprocessing as mp
+    import time
+    from dataclasses import replace
+
+    from rl_bridge.train.collection import CollectorError
+
+    cfg, _ = setup
+    env = replace(cfg.env, families=["no-such-family", "clear"], weights=[0.5, 0.5])
+    collector = replace(cfg.collector, workers=2)
+    actor = Learner(cfg, torch.device("cpu")).kit.collect_actor
+    start = time.perf_counter()
+    with (
+        pytest.raises(CollectorError, match=r"failed to start \(ScenarioError: .*no-such-family"),
+        open_collector(collector, env, actor, 0, 0, 1),
+    ):
+        pass
+    assert time.perf_counter() - start < 60
+    time.sleep(1.0)
+    assert not mp.active_children()

@@ -30,7 +30,9 @@ def test_vehicle_rows_in_ego_frame_left_positive():
     oncoming = [200.0, ONCOMING_LANE_Y, -25.0, 0.0, np.pi]
     obs = encode(EGO, np.array([oncoming, lead]), 1.0, 1.0)
     # nearest first: the lead
-    np.testing.assert_allclose(obs[1], [1, 30 / X_SCALE, 0, -12 / V_SCALE, 0, 1, 0, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(
+        obs[1], [1, 30 / X_SCALE, 0, -12 / V_SCALE, 0, 1, 0, 0, 0], atol=1e-6
+    )
     row = obs[2]
     assert row[1] == pytest.approx(100 / X_SCALE)
     assert row[2] == pytest.approx(4.0 / Y_SCALE)  # the oncoming lane is to the ego's left

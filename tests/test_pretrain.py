@@ -11,7 +11,7 @@ from synthetic import TINY_PLANNER, demo_frames
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import from_dict, load_config
 from rl_bridge.data import write_dataset
-from rl_bridge.errors import ConfigError, DatasetError
+from rl_bridge.errors import CheckpointError, ConfigError, DatasetError
 from rl_bridge.policy import BridgePlanner
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
@@ -72,4 +72,11 @@ def test_refuses_to_overwrite_and_bad_inputs(demos, tmp_path):
     with pytest.raises(DatasetError, match="does not exist"):
         pretrain(_cfg(tmp_path / "missing", tmp_path / "other"))
     with pytest.raises(DatasetError, match="does not match"):
-        pretrain(_cfg(demos, tmp_path / "other", "planner.net.n_features=9"))
+        pretrain(_cfg(demos, tmp_path / "other", "planner.net.n_features=8"))
+
+
+def test_a_resume_with_another_network_names_the_keys_that_differ(demos, tmp_path):
+    pretrain(_cfg(demos, tmp_path / "run", "optim.epochs=1"))
+    wider = _cfg(demos, tmp_path / "run", "optim.epochs=2", "planner.net.d_model=32")
+    with pytest.raises(CheckpointError, match=r"planner\.net\.d_model \(saved 16, given 32\)"):
+        pretrain(wider, resume=True)

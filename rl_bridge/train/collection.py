@@ -11,6 +11,7 @@ under Ray.
 from __future__ import annotations
 
 import functools
+import multiprocessing as mp
 import os
 import warnings
 from collections.abc import Iterator
@@ -194,13 +195,14 @@ def open_collector(
     fns = [functools.partial(make_env, env, w, seed, n, start_frames) for w in range(n)]
     frames = max(cfg.total_frames - start_frames, 1)
     if cfg.backend == "local":
-        collector = MultiSyncCollector(
-            fns,
-            policy,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=frames,
-            num_threads=threads,  # torchrl sets this process's threads to it; workers get 1
-        )
+        with worker_start():
+            collector = MultiSyncCollector(
+                fns,
+                policy,
+                frames_per_batch=cfg.frames_per_batch,
+                total_frames=frames,
+                num_threads=threads,  # torchrl sets this process's threads to it; workers get 1
+            )
         try:
             yield collector
         finally:
@@ -235,6 +237,22 @@ def _failure_types() -> tuple[type[BaseException], ...]:
     except ImportError:
         return (RuntimeError,)
     return (RuntimeError, RayError)
+
+
+@contextmanager
+def worker_start() -> Iterator[None]:
+    """A worker that raises while building its envs -> CollectorError naming its error. torchrl
+    re-raises it here but leaves the other workers waiting for orders, and the interpreter
+    would wait for them at exit forever: they are stopped first."""
+    try:
+        yield
+    except Exception as exc:
+        for child in mp.active_children():
+            child.terminate()
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise CollectorError(
+            f"a collector worker failed to start ({type(exc).__name__}: {reason})"
+        ) from None
 
 
 @contextmanager

@@ -10,6 +10,7 @@ batch, one PPO iteration -> every ``eval.every`` iterations an evaluation on val
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,10 +99,14 @@ def check_config(cfg: FinetuneConfig) -> None:
             "config key 'eval.families': evaluate at least one training family "
             f"({', '.join(cfg.env.families)}); they choose best.pt"
         )
-    if len(cfg.env.weights) != len(cfg.env.families):
+    weights = cfg.env.weights
+    if len(weights) != len(cfg.env.families):
         raise ConfigError(
-            f"config key 'env.weights': {len(cfg.env.weights)} weights for "
-            f"{len(cfg.env.families)} families"
+            f"config key 'env.weights': {len(weights)} weights for {len(cfg.env.families)} families"
+        )
+    if not all(math.isfinite(w) and w >= 0 for w in weights) or not sum(weights) > 0:
+        raise ConfigError(
+            f"config key 'env.weights': must be finite and >= 0 with a positive sum, got {weights}"
         )
     collector = cfg.collector
     if collector.backend == "ray" and collector.frames_per_batch % collector.workers:
@@ -141,7 +146,8 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     run = _Run(cfg, learner, start)
     if resume:
         learner.restore(run.last)
-    save_config(cfg, Path(cfg.out))
+    else:
+        save_config(cfg, Path(cfg.out))
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=cfg.out)
     for epoch, value in enumerate(learner.kit.bc_losses, 1):
         logger.log_scalar("bc/regression_loss", value, epoch)

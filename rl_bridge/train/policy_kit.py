@@ -24,7 +24,7 @@ from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import from_dict, to_dict
 from rl_bridge.data import DemoDataset
 from rl_bridge.errors import CheckpointError, ConfigError
-from rl_bridge.evaluate import planner_from_state
+from rl_bridge.evaluate import check_observation_layout, planner_from_state
 from rl_bridge.gaussian import GaussianPolicy, GaussianPPOLoss, behaviour_cloning, make_actor
 from rl_bridge.loss import BridgePPOLoss
 from rl_bridge.nets import NetConfig
@@ -96,6 +96,7 @@ def _init_planner(path: str) -> tuple[dict, dict, str | None]:
         planner_cfg = ckpt.config["planner"]
     except KeyError:
         raise CheckpointError(f"checkpoint {path} has no planner config") from None
+    check_observation_layout(from_dict(NetConfig, planner_cfg.get("net", {})), path)
     return planner_cfg, ckpt.model, ckpt.config.get("data")
 
 

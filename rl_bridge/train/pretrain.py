@@ -28,6 +28,7 @@ from rl_bridge.checkpoint import (
     capture_rng,
     load_checkpoint,
     restore_rng,
+    same_architecture,
     save_checkpoint,
 )
 from rl_bridge.config import from_dict, param, save_config, to_dict
@@ -200,7 +201,8 @@ def _resume(
     if not last_path.exists():
         raise CheckpointError(f"--resume: {last_path} does not exist")
     ckpt = load_checkpoint(last_path, kind=CHECKPOINT_KIND)
-    planner.load_state_dict(ckpt.model)
+    with same_architecture(ckpt, "planner", to_dict(planner.cfg)):
+        planner.load_state_dict(ckpt.model)
     optimizer.load_state_dict(ckpt.optimizer)
     scheduler.load_state_dict(ckpt.extra["scheduler"])
     counters.update(ckpt.counters)
@@ -298,7 +300,8 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     best = float("inf")
     if resume:
         best = _resume(last_path, planner, optimizer, scheduler, counters)
-    save_config(cfg, run)
+    else:
+        save_config(cfg, run)
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=str(run))
     guard = NonFiniteGuard(cfg.optim.nonfinite_patience, last_path)
     steps_per_epoch = _steps_per_epoch(cfg, train)
