@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import difflib
+import math
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -80,11 +81,24 @@ def _closest(key: str, schema: type) -> str:
     return f"; did you mean '{best[0]}'?"
 
 
+def _finite(value: Any) -> bool:
+    """No NaN or inf in a number, or in a list or mapping of them."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, list | tuple):
+        return all(map(_finite, value))
+    if isinstance(value, dict):
+        return all(map(_finite, value.values()))
+    return True
+
+
 def _check_rules(cfg: Any) -> None:
     for key, f, value in _fields(cfg):
         rules = f.metadata
         if value is None:
             continue
+        if not _finite(value):
+            raise ConfigError(f"config key '{key}': {value!r} is not a finite number")
         if "choices" in rules and value not in rules["choices"]:
             allowed = ", ".join(repr(c) for c in rules["choices"])
             raise ConfigError(f"config key '{key}': {value!r} is not one of {allowed}")

@@ -19,12 +19,14 @@ import argparse
 import functools
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from envs import FAMILIES
 from envs.baselines import PLANNERS
 from envs.metrics import markdown_table
 from envs.rollout import evaluate
+from envs.seeds import SEED_RANGES
 from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import (
@@ -34,11 +36,12 @@ from rl_bridge.evaluate import (
     load_actor,
 )
 from rl_bridge.families import load_families
+from rl_bridge.outputs import new_dir, new_file
 from rl_bridge.report import EvalResult, evaluation_report
 from rl_bridge.speeds import expert_scenes, reachable_speeds
 
 
-def main() -> None:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -70,39 +73,70 @@ def main() -> None:
         help="plan with the classifier's n-th most likely anchor (1: argmax; paper App.: 2, 3, 4)",
     )
     parser.add_argument("--workers", type=int, default=2, help="worker processes")
-    parser.add_argument("--out", help="write the results JSON here")
-    parser.add_argument("--video", help="write one GIF per family into this directory")
+    parser.add_argument("--out", help="write the results JSON here (a new file)")
+    parser.add_argument("--video", help="write one GIF per family into this (new) directory")
     report = parser.add_mutually_exclusive_group()
     report.add_argument(
         "--report", help="write the report into this directory (default with --out: FILE_report/)"
     )
     report.add_argument("--no-report", action="store_true", help="write no report")
-    args = parser.parse_args()
-    if args.anchors:
-        if not args.checkpoint:
-            raise ConfigError("--anchors needs --checkpoint")
-        print(describe_anchors(load_actor(args.checkpoint), args.checkpoint))
-        return
-    if args.speeds:
-        if not args.checkpoint:
-            raise ConfigError("--speeds needs --checkpoint")
-        print(reachable_speeds(CheckpointPlanner(args.checkpoint), expert_scenes()).describe())
-        return
-    families = [f for f in args.scenarios.split(",") if f]
-    names = [s.name for s in load_families(families, "--scenarios")]
-    if args.episodes < 1 or args.workers < 1 or args.seed_offset < 0:
-        raise ConfigError("--episodes and --workers must be >= 1, --seed-offset >= 0")
+    return parser
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
+    if args.episodes < 1 or args.workers < 1:
+        raise ConfigError("--episodes and --workers must be >= 1")
+    n = len(SEED_RANGES["eval"])
+    if not 0 <= args.seed_offset <= n - args.episodes:
+        raise ConfigError(
+            f"--seed-offset: {args.seed_offset} with {args.episodes} episodes leaves the "
+            f"{n} evaluation seeds; allowed 0..{n - args.episodes}"
+        )
+
+
+def _outputs(args: argparse.Namespace) -> tuple[Path | None, Path | None]:
+    """The results file and report directory, checked before any episode runs."""
+    out = new_file(args.out, "--out") if args.out else None
+    report = None
+    if not args.no_report:
+        report = args.report or (out.with_name(f"{out.stem}_report") if out else None)
+        report = (
+            new_dir(report, "--report" if args.report else "--out's report") if report else None
+        )
+    if args.video:
+        new_dir(args.video, "--video")
+    return out, report
+
+
+def _planner(args: argparse.Namespace) -> tuple[Callable, str]:
+    """The planner factory the workers build, and its name in the results."""
     if args.checkpoint:
         # fail here, clearly, rather than inside a worker
         check_anchor_rank(load_actor(args.checkpoint), args.anchor_rank, args.checkpoint)
-        factory = functools.partial(CheckpointPlanner, args.checkpoint, args.anchor_rank)
         name = args.checkpoint
         if args.anchor_rank != 1:
             name += f" (anchor rank {args.anchor_rank})"
-    else:
-        if args.anchor_rank != 1:
-            raise ConfigError("--anchor-rank: a rule-based planner has no anchors")
-        factory, name = PLANNERS[args.policy], args.policy
+        return functools.partial(CheckpointPlanner, args.checkpoint, args.anchor_rank), name
+    if args.anchor_rank != 1:
+        raise ConfigError("--anchor-rank: a rule-based planner has no anchors")
+    return PLANNERS[args.policy], args.policy
+
+
+def main() -> None:
+    args = _parser().parse_args()
+    if args.anchors or args.speeds:
+        if not args.checkpoint:
+            raise ConfigError(f"--{'anchors' if args.anchors else 'speeds'} needs --checkpoint")
+        if args.anchors:
+            print(describe_anchors(load_actor(args.checkpoint), args.checkpoint))
+        else:
+            print(reachable_speeds(CheckpointPlanner(args.checkpoint), expert_scenes()).describe())
+        return
+    families = [f for f in args.scenarios.split(",") if f]
+    names = [s.name for s in load_families(families, "--scenarios")]
+    _check_numbers(args)
+    out, report_dir = _outputs(args)
+    factory, name = _planner(args)
     start = time.monotonic()
     results = evaluate(
         factory,
@@ -115,7 +149,6 @@ def main() -> None:
     wall = time.monotonic() - start
     print(f"planner: {name} ({args.episodes} episodes per family, {wall:.0f} s)")
     print(markdown_table(results))
-    out = Path(args.out) if args.out else None
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         payload = {
@@ -126,8 +159,7 @@ def main() -> None:
             "results": results,
         }
         out.write_text(json.dumps(payload, indent=2) + "\n")
-    report_dir = args.report or (out.with_name(f"{out.stem}_report") if out else None)
-    if report_dir and not args.no_report:
+    if report_dir is not None:
         gif_family = families[names.index("oncoming")] if "oncoming" in names else families[0]
         result = EvalResult(name, results, wall, out)
         print(f"report: {evaluation_report(result, report_dir, gif_family)}")

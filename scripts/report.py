@@ -15,9 +15,11 @@ from __future__ import annotations
 import argparse
 
 from envs import FAMILIES
+from envs.seeds import SEED_RANGES
 from rl_bridge.config import run_cli
 from rl_bridge.errors import ConfigError
 from rl_bridge.families import load_families
+from rl_bridge.outputs import new_dir
 from rl_bridge.report import build_report, load_result
 from rl_bridge.report.sweep import write_sweep_report
 
@@ -51,6 +53,8 @@ def main() -> None:
         "--gif-search", type=int, default=10, help="evaluation seeds searched for the GIF's seed"
     )
     args = parser.parse_args()
+    if args.out:
+        new_dir(args.out, "--out")
     if args.sweep:
         print(f"report: {write_sweep_report(args.sweep, args.out)}")
         return
@@ -58,6 +62,12 @@ def main() -> None:
         raise ConfigError("--out: name the report directory")
     if args.gif_search < 1:
         raise ConfigError("--gif-search must be >= 1")
+    seeds = SEED_RANGES["eval"]
+    if args.gif_seed is not None and args.gif_seed not in seeds:
+        raise ConfigError(
+            f"--gif-seed: {args.gif_seed} is not an evaluation seed "
+            f"({seeds.start}..{seeds.stop - 1})"
+        )
     load_families([args.gif_family], "--gif-family")
     report = build_report(
         args.out,

@@ -11,6 +11,7 @@ and one bad-input case also runs in a fresh interpreter, as a user would start i
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import itertools
 import json
 import os
@@ -25,13 +26,14 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from synthetic import demo_frames
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from rl_bridge.checkpoint import FORMAT_VERSION, Checkpoint, load_checkpoint
-from rl_bridge.config import load_config
+from rl_bridge.config import load_config, save_config
 from rl_bridge.data import write_dataset
 from rl_bridge.policy import BridgePlanner
 from rl_bridge.train.common import NonFiniteLossError
@@ -541,7 +543,7 @@ BAD_INPUTS: dict[str, tuple[tuple[str, ...], str]] = {
     "missing frames": ((*_PRE, "data={no_frames_dir}", "out={out}"), "incomplete"),
     "NaN in a dataset": ((*_PRE, "data={nan_demos}", "out={out}"), "non-finite"),
     "dataset layout": (
-        (*_PRE, "data={demos}", "out={out}", "planner.net.n_features=9"),
+        (*_PRE, "data={demos}", "out={out}", "planner.net.n_features=8"),
         "does not match",
     ),
     "resume without a run": ((*_PRE, "data={demos}", "out={out}", "--resume"), "--resume"),
@@ -569,6 +571,53 @@ BAD_INPUTS: dict[str, tuple[tuple[str, ...], str]] = {
     "unknown scenario (collect)": ((*_COLLECT, "families=[nope]"), "nope"),
     "demo seeds overlap the eval seeds": ((*_COLLECT, "seed_start=1000000"), "eval"),
     "demo seeds run into the RL seeds": ((*_COLLECT, "seed_start=99999"), "rl_train"),
+    # issue 39: refused before any work, naming the cause
+    "NaN learning rate": ((*_PRE, "data={demos}", "out={out}", "optim.lr=nan"), "optim.lr"),
+    "inf value without bounds": ((*_FT, "init={ckpt}", "env.reward.progress=.inf"), "not a finite"),
+    "negative family weight": ((*_FT, "init={ckpt}", "env.weights=[-1,1,1,1,1]"), "env.weights"),
+    "NaN family weight": ((*_FT, "init={ckpt}", "env.weights=[nan,1,1,1,1]"), "env.weights"),
+    "empty scenario file": (
+        (*_FT, "init={ckpt}", "env.families=[{empty_yaml}]", "env.weights=[1]"),
+        "empty file",
+    ),
+    "reversed scenario range": (
+        (*_EVAL, "--policy", "expert", "--scenarios", "{reversed_yaml}"),
+        "field 'lead_gap'",
+    ),
+    "resume with another setting": (
+        (*_PRE, "data={demos}", "out={pre_run}", "--resume", "optim.lr=0.5"),
+        "optim.lr (saved",
+    ),
+    "random bytes as checkpoint": ((*_EVAL, "--checkpoint", "{random_ckpt}"), "not an rl-bridge"),
+    "JSON as checkpoint": ((*_EVAL, "--checkpoint", "{json_ckpt}"), "not an rl-bridge"),
+    "results into a directory": (
+        (*_EVAL, "--policy", "expert", "--scenarios", "clear", "--out", "{empty_dir}"),
+        "is a directory",
+    ),
+    "results over earlier results": (
+        (*_EVAL, "--policy", "expert", "--scenarios", "clear", "--out", "{results}"),
+        "already exists",
+    ),
+    "report into a full directory": (
+        (*_EVAL, "--policy", "expert", "--scenarios", "clear", "--report", "{run}"),
+        "already holds files",
+    ),
+    "GIFs into a file": (
+        (*_EVAL, "--policy", "expert", "--scenarios", "clear", "--video", "{typo_yaml}"),
+        "is a file",
+    ),
+    "seed offset past the eval seeds": (
+        (*_EVAL, "--policy", "expert", "--scenarios", "clear", "--seed-offset", "999999999"),
+        "--seed-offset",
+    ),
+    "report over a full directory": (
+        ("report.py", "--results", "{results}", "--out", "{run}"),
+        "already holds files",
+    ),
+    "negative GIF seed": (
+        ("report.py", "--results", "{results}", "--out", "{out}", "--gif-seed", "-1"),
+        "--gif-seed",
+    ),
 }
 
 
@@ -645,7 +694,32 @@ def bad_inputs(demos, pretrained, tmp_path_factory) -> dict[str, Path]:
         paths[name] = _edit_checkpoint(pretrained, tmp / f"{name}.pt", edit)
     paths["cut"] = tmp / "cut.pt"
     paths["cut"].write_bytes(pretrained.read_bytes()[:2000])
+    paths["random_ckpt"] = tmp / "random.pt"
+    paths["random_ckpt"].write_bytes(np.random.default_rng(0).bytes(5000))
+    paths["json_ckpt"] = tmp / "text.pt"
+    paths["json_ckpt"].write_text('{"kind": "pretrain", "model": {}}')
+    paths["empty_yaml"] = tmp / "blank.yaml"
+    paths["empty_yaml"].write_text("")
+    paths["reversed_yaml"] = tmp / "reversed.yaml"
+    paths["reversed_yaml"].write_text("lead_gap: [100.0, 60.0]\n")
+    paths["results"] = tmp / "results.json"
+    paths["results"].write_text(json.dumps({"planner": "expert", "results": {}}))
+    paths["pre_run"] = tmp / "pre_run"
+    cfg = load_config(PretrainConfig, TINY_PRETRAIN, [f"data={demos}", f"out={paths['pre_run']}"])
+    save_config(cfg, paths["pre_run"])
+    (paths["pre_run"] / "checkpoints").mkdir()
+    (paths["pre_run"] / "checkpoints" / "last.pt").write_bytes(pretrained.read_bytes())
     return paths
+
+
+def _tree_hashes(*roots: Path) -> dict[str, str]:
+    """Every file under the roots, by content: what no bad input may change."""
+    return {
+        str(p): hashlib.sha256(p.read_bytes()).hexdigest()
+        for root in roots
+        for p in sorted(root.rglob("*") if root.is_dir() else [root])
+        if p.is_file()
+    }
 
 
 def _assert_one_line(result: Result, expected: str) -> None:
@@ -659,9 +733,13 @@ def _assert_one_line(result: Result, expected: str) -> None:
 @pytest.mark.parametrize("case", list(BAD_INPUTS))
 def test_bad_input_fails_in_one_line(server, bad_inputs, case, tmp_path):
     argv, expected = BAD_INPUTS[case]
+    kept = (bad_inputs["tmp"], bad_inputs["demos"], bad_inputs["ckpt"])
+    before = _tree_hashes(*kept)
     result = server.run(*(a.format(**bad_inputs, out=tmp_path / "out") for a in argv), timeout=60)
     _assert_one_line(result, expected)
     assert not (bad_inputs["tmp"] / "pwned").exists(), "a checkpoint ran code on load"
+    assert _tree_hashes(*kept) == before, "a bad input changed an existing file"
+    assert not (tmp_path / "out").exists(), "a refused run left an output behind"
 
 
 def test_bad_input_fails_in_one_line_in_a_fresh_interpreter(bad_inputs, tmp_path):

@@ -286,8 +286,8 @@ def test_evaluate_writes_a_report_next_to_its_json(tmp_path, monkeypatch):
 def test_evaluate_seed_offset_picks_other_episodes(tmp_path, monkeypatch):
     """--seed-offset k evaluates the eval seeds from the k-th on: other episodes, other metrics."""
     results = []
-    for offset in ("0", "1", "0"):
-        out = tmp_path / f"expert_{offset}.json"
+    for i, offset in enumerate(("0", "1", "0")):
+        out = tmp_path / f"expert_{i}_{offset}.json"
         args = ["--policy", "expert", "--scenarios", "clear", "--episodes", "1", "--workers", "1"]
         _script(monkeypatch, "evaluate.py", *args, "--seed-offset", offset, "--out", str(out))
         payload = json.loads(out.read_text())
