@@ -13,6 +13,8 @@ from __future__ import annotations
 import functools
 import json
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -21,13 +23,14 @@ from envs.baselines import expert_planner
 from envs.metrics import markdown_table
 from envs.rollout import evaluate
 from rl_bridge.checkpoint import finished
-from rl_bridge.collect import CollectConfig, collect_demos
+from rl_bridge.collect import CollectConfig, collect_demos, episode_seeds
 from rl_bridge.config import param, save_config
 from rl_bridge.dagger import DaggerConfig, dagger, final_checkpoint
+from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner, check_anchor_rank, load_actor
 from rl_bridge.families import load_families
 from rl_bridge.report import build_report, load_result
-from rl_bridge.train.finetune import FinetuneConfig, finetune
+from rl_bridge.train.finetune import FinetuneConfig, check_config, finetune
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
 
@@ -75,6 +78,41 @@ def stage_configs(
     imitation = final_checkpoint(agg.out) if agg.rounds else Path(agg.init)
     ft = replace(cfg.finetune, init=str(imitation), data=collect.out, out=str(run / "finetune"))
     return collect, pre, agg, ft
+
+
+@contextmanager
+def _under(stage: str) -> Iterator[None]:
+    """A stage's ConfigError names its key from the top of the pipeline's config."""
+    try:
+        yield
+    except ConfigError as exc:
+        raise ConfigError(str(exc).replace("config key '", f"config key '{stage}.", 1)) from None
+
+
+def check_stages(
+    stages: tuple[CollectConfig, PretrainConfig, DaggerConfig, FinetuneConfig],
+    finetune: bool = True,
+) -> None:
+    """Every stage's config checked before the first stage runs: a fine-tuning family that is
+    not allowed must not wait for hours of collection and pretraining to be refused."""
+    collect, pre, agg, ft = stages
+    with _under("collect"):
+        load_families(collect.families, "families", roles=("demo",))
+        episode_seeds(collect)
+    with _under("pretrain"):
+        pre.planner.check()
+    if agg.rounds:
+        with _under("dagger"):
+            load_families(agg.families, "families", roles=("demo",))
+            undemonstrated = [f for f in agg.families if f not in collect.families]
+            if undemonstrated:
+                raise ConfigError(
+                    f"config key 'families': {undemonstrated} are not among collect.families "
+                    f"({', '.join(collect.families)})"
+                )
+    if finetune:
+        with _under("finetune"):
+            check_config(ft)
 
 
 def evaluate_planner(spec: str, cfg: PipelineEvalConfig, path: Path) -> dict:
@@ -153,8 +191,9 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     load_families(cfg.eval.families, "eval.families")
     load_families([cfg.gif_family], "gif_family")
     run = Path(cfg.out)
-    save_config(cfg, run)
     stages = stage_configs(cfg)
+    check_stages(stages)
+    save_config(cfg, run)
     pre_cfg, ft_cfg = stages[1], stages[3]
     timings: dict[str, float] = {}
 

@@ -30,8 +30,10 @@ from rl_bridge.families import load_families
 from rl_bridge.pipeline import (
     PipelineConfig,
     PipelineEvalConfig,
+    check_stages,
     evaluate_planner,
     run_stage,
+    stage_configs,
     stage_done,
     training_stages,
 )
@@ -239,7 +241,13 @@ def plan_sweep(cfg: SweepConfig) -> list[Run]:
             )
     load_families(cfg.eval.families, "eval.families")
     chosen = [v for v in cfg.variants if not cfg.only or v in cfg.only]
-    return [plan_run(cfg, v, s) for v in chosen for s in cfg.seeds]
+    runs = [plan_run(cfg, v, s) for v in chosen for s in cfg.seeds]
+    for run in runs:  # every stage of every run, before the first stage of any
+        try:
+            check_stages(stage_configs(run.config), finetune=run.variant not in cfg.imitation_only)
+        except ConfigError as exc:
+            raise ConfigError(f"variant {run.variant!r}: {exc}") from None
+    return runs
 
 
 def _pending(runs: list[Run]) -> list[tuple[Run, str, str]]:

@@ -172,3 +172,16 @@ def test_the_tiny_sweep_runs_as_ray_tasks(head, tmp_path, monkeypatch):
     greedy = replace(cfg, overrides=[*cfg.overrides, "finetune.collector.workers=3"])
     with pytest.raises(ConfigError, match="needs 3 CPUs and the cluster has 2"):
         run_sweep_ray(greedy, head, log=lambda line: None)
+
+
+@pytest.mark.parametrize(
+    "address", ["127.0.0.1:1", "no-such-host.invalid:6379", "ray://127.0.0.1:1"]
+)
+def test_an_address_that_does_not_answer_is_refused_within_seconds(address):
+    """Ray retries an unreachable cluster for minutes; the run is refused at once, naming it."""
+    from rl_bridge.train.collection import RayConfig, connect_ray
+
+    start = time.monotonic()
+    with pytest.raises(ConfigError, match=rf"no Ray cluster answers at '{address}'"):
+        connect_ray(RayConfig(address=address))
+    assert time.monotonic() - start < 30 and not ray.is_initialized()

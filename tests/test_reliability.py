@@ -614,6 +614,10 @@ BAD_INPUTS: dict[str, tuple[tuple[str, ...], str]] = {
         ("report.py", "--results", "{results}", "--out", "{run}"),
         "already holds files",
     ),
+    "sweep variant that trains on a held-out family": (
+        ("sweep.py", "--config", "{bad_sweep}"),
+        "variant 'heldout': config key 'finetune.env.families'",
+    ),
     "negative GIF seed": (
         ("report.py", "--results", "{results}", "--out", "{out}", "--gif-seed", "-1"),
         "--gif-seed",
@@ -704,6 +708,12 @@ def bad_inputs(demos, pretrained, tmp_path_factory) -> dict[str, Path]:
     paths["reversed_yaml"].write_text("lead_gap: [100.0, 60.0]\n")
     paths["results"] = tmp / "results.json"
     paths["results"].write_text(json.dumps({"planner": "expert", "results": {}}))
+    paths["bad_sweep"] = tmp / "sweep.yaml"
+    paths["bad_sweep"].write_text(
+        f"out: {tmp}/sweep_out\npipeline: configs/tiny/quickstart.yaml\nvariants:\n  ok: []\n"
+        "  heldout: ['finetune.env.families=[oncoming-hard]', 'finetune.env.weights=[1.0]']\n"
+        "seeds: [0]\n"
+    )
     paths["pre_run"] = tmp / "pre_run"
     cfg = load_config(PretrainConfig, TINY_PRETRAIN, [f"data={demos}", f"out={paths['pre_run']}"])
     save_config(cfg, paths["pre_run"])

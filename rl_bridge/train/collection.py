@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import multiprocessing as mp
 import os
+import socket
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -162,6 +163,7 @@ def connect_ray(cfg: RayConfig, key: str = "collector.ray.address") -> bool:
             num_cpus=cfg.num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=True
         )
         return True
+    _check_reachable(cfg.address, key)
     try:
         ray.init(address=cfg.address, log_to_driver=True)
     except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -171,6 +173,25 @@ def connect_ray(cfg: RayConfig, key: str = "collector.ray.address") -> bool:
             "start one with `ray start --head`, or set null for a local Ray"
         ) from None
     return True
+
+
+def _check_reachable(address: str, key: str, timeout: float = 10.0) -> None:
+    """A 'HOST:PORT' or 'ray://HOST:PORT' address must answer a TCP connection within
+    ``timeout`` s: Ray itself retries an unreachable one for minutes. 'auto' is Ray's to find."""
+    if address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError(
+            f"config key '{key}': {address!r} is not 'auto', 'HOST:PORT' or 'ray://HOST:PORT'"
+        )
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ConfigError(
+            f"config key '{key}': no Ray cluster answers at {address!r} ({exc.strerror or exc}); "
+            "start one with `ray start --head`, or set null for a local Ray"
+        ) from None
 
 
 @contextmanager
