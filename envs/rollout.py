@@ -22,6 +22,7 @@ on them); ``write_gif`` writes frames at the GIF rate used everywhere here.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
@@ -32,6 +33,7 @@ import imageio.v3 as iio
 import numpy as np
 import torch
 
+from envs.errors import worker_errors
 from envs.metrics import EpisodeMetrics, aggregate
 from envs.scenario import FAMILIES, family_name
 from envs.seeds import seeds as seed_list
@@ -96,9 +98,9 @@ def record_episode(
 
 def _run_tasks(
     planner_factory: Callable[[], Planner],
-    tasks: Sequence[tuple[str, int, bool]],
     control_steps: int,
     video_dir: str | None,
+    tasks: Sequence[tuple[str, int, bool]],
 ) -> list[EpisodeMetrics]:
     """Worker body: run (family, seed, record_video) tasks with one planner instance."""
     torch.set_num_threads(1)
@@ -204,13 +206,16 @@ def evaluate_episodes(
         Path(video_dir).mkdir(parents=True, exist_ok=True)
         video = str(video_dir)
     if workers <= 1:
-        results = _run_tasks(planner_factory, tasks, control_steps, video)
+        results = _run_tasks(planner_factory, control_steps, video, tasks)
     else:
         chunks = [tasks[i::workers] for i in range(workers)]
-        with mp.get_context("spawn").Pool(workers) as pool:
-            parts = pool.starmap(
-                _run_tasks, [(planner_factory, c, control_steps, video) for c in chunks]
-            )
+        work = functools.partial(_run_tasks, planner_factory, control_steps, video)
+        # unordered, so a worker's error ends the run at once (starmap waits for every worker)
+        with (
+            mp.get_context("spawn").Pool(workers) as pool,
+            worker_errors("an evaluation worker"),
+        ):
+            parts = list(pool.imap_unordered(work, chunks))
         results = [m for part in parts for m in part]
     order = {family_name(f): i for i, f in enumerate(families)}
     return sorted(results, key=lambda m: (order[m.family], m.seed))

@@ -17,6 +17,7 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from envs import FAMILIES
+from envs.errors import worker_errors
 from envs.expert import Expert
 from envs.plan import N_PATH_POINTS
 from envs.scenario import family_name
@@ -229,7 +230,10 @@ def collect_demos(cfg: CollectConfig) -> Path:
     frames = FrameBuilder(cfg.filter, np.random.default_rng(cfg.seed))
     successes = dict.fromkeys(cfg.families, 0)
     plans, held_back = dict.fromkeys(cfg.families, 0), dict.fromkeys(cfg.families, 0)
-    with mp.get_context("spawn").Pool(cfg.workers) as pool:
+    with (
+        mp.get_context("spawn").Pool(cfg.workers) as pool,
+        worker_errors("a demonstration worker"),
+    ):
         episodes = pool.imap(_record_episode, tasks, chunksize=4)
         for task, ep in tqdm(
             zip(tasks, episodes, strict=True), total=len(tasks), desc="demos", unit="ep"

@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
+from envs.errors import WorkerError
 from rl_bridge.errors import ConfigError, UserError
 
 T = TypeVar("T")
@@ -118,9 +119,13 @@ def load_config(schema: type[T], config_file: str | Path | None, overrides: Sequ
         if not path.is_file():
             raise ConfigError(f"config file {path} does not exist")
         try:
-            layers.append(OmegaConf.load(path))
+            layer = OmegaConf.load(path)
         except Exception as exc:
-            raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
+            reason = " ".join(str(exc).split())
+            raise ConfigError(f"config file {path} is not valid YAML: {reason}") from None
+        if not isinstance(layer, DictConfig):
+            raise ConfigError(f"config file {path} must be a mapping of config keys, not a list")
+        layers.append(layer)
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"override {item!r} must look like key=value (e.g. train.lr=1e-4)")
@@ -243,7 +248,7 @@ def run_cli(main: Callable[[], Any]) -> None:
     """Run a script's main; user errors become one line on stderr and exit code 2."""
     try:
         main()
-    except UserError as exc:
+    except (UserError, WorkerError) as exc:
         message = " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
         print(f"error: {message}", file=sys.stderr)
         sys.exit(2)

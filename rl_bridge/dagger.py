@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from envs.errors import worker_errors
 from envs.expert import Expert
 from envs.observation import EGO_LATERAL
 from envs.rollout import POOL, run_lockstep
@@ -149,6 +150,7 @@ def relabel_rollouts(
     with (
         mp.get_context("spawn").Pool(cfg.workers) as pool,
         tqdm(total=len(tasks), desc="rollouts", unit="ep") as bar,
+        worker_errors("a rollout worker"),
     ):
         for part in pool.imap(work, chunks):
             parts.append(part)

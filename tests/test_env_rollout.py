@@ -50,3 +50,23 @@ def test_pooled_evaluation_plans_each_episode_as_if_it_ran_alone(tmp_path, monke
     monkeypatch.setattr(rollout, "POOL", 1)
     alone = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=1)
     assert pooled == alone and len(pooled) == 6
+
+
+def _broken_planner():
+    raise ValueError("no planner here\nsecond line")
+
+
+def test_a_worker_error_stops_the_evaluation_at_once_in_one_line():
+    """An exception in an evaluation worker ends the run with its first line (a pool's starmap
+    would wait for every other worker's episodes first)."""
+    import time
+
+    from envs.errors import WorkerError
+    from envs.rollout import evaluate_episodes
+
+    start = time.monotonic()
+    with pytest.raises(
+        WorkerError, match=r"^an evaluation worker failed \(ValueError: no planner here\)$"
+    ):
+        evaluate_episodes(_broken_planner, ["clear"], episodes=4, workers=2)
+    assert time.monotonic() - start < 30

@@ -535,6 +535,7 @@ BAD_INPUTS: dict[str, tuple[tuple[str, ...], str]] = {
     "out of range": ((*_PRE, "data={demos}", "out={out}", "optim.lr=-1"), "optim.lr"),
     "unknown key in YAML": (("pretrain_il.py", "--config", "{typo_yaml}"), "optim.epoch"),
     "invalid YAML": (("pretrain_il.py", "--config", "{broken_yaml}"), "not valid YAML"),
+    "a list as config": (("pretrain_il.py", "--config", "{list_yaml}"), "must be a mapping"),
     "missing dataset": ((*_PRE, "data={tmp}/nowhere", "out={out}"), "does not exist"),
     "empty directory as dataset": ((*_PRE, "data={empty_dir}", "out={out}"), "no meta.json"),
     "dataset of no frames": ((*_PRE, "data={no_frames}", "out={out}"), "is empty"),
@@ -657,6 +658,8 @@ def bad_inputs(demos, pretrained, tmp_path_factory) -> dict[str, Path]:
     paths["typo_yaml"].write_text(f"data: {demos}\nout: {tmp}/typo\noptim:\n  epoch: 3\n")
     paths["broken_yaml"] = tmp / "broken.yaml"
     paths["broken_yaml"].write_text("optim: [epochs: 3\n")
+    paths["list_yaml"] = tmp / "list.yaml"
+    paths["list_yaml"].write_text("- optim\n- data\n")
     paths["no_frames"] = write_dataset(tmp / "no_frames", demo_frames()[:0], {})
     paths["bad_meta"] = _copy_dataset(demos, tmp / "bad_meta")
     (paths["bad_meta"] / "meta.json").write_text('{"format_version": 1, "fra')
