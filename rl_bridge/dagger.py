@@ -6,6 +6,9 @@ Each round rolls the current planner out on the demonstrated families, asks the 
 expert at every visited state what it would plan (the expert runs alongside, deciding on the
 planner's states), keeps those frames by the demonstrations' filter, and fine-tunes the planner
 on demonstrations plus every round so far (a warm start: anchors and normalisation unchanged).
+A frame at which oncoming traffic changed the expert's decision (it held back or aborted an
+overtake, ``Expert.held_back``) is dropped, so aggregated data, like the demonstrations, never
+shows a reaction to oncoming traffic; ``meta.json`` keeps the share dropped per family.
 
 A run directory holds ``round_<r>/demos`` (a dataset), ``round_<r>/pretrain`` (a pretraining
 run) per round, ``rounds.json`` (per round: the planner's success on its own rollouts, frames)
@@ -43,6 +46,8 @@ from rl_bridge.evaluate import CheckpointPlanner
 from rl_bridge.families import load_families
 from rl_bridge.policy import PlannerConfig
 from rl_bridge.train.pretrain import CHECKPOINT_KIND, PretrainConfig, PretrainOptimConfig, pretrain
+
+FRAME_KEYS = ("observation", "expert_plan", "temporal")
 
 
 @dataclass
@@ -110,13 +115,16 @@ def _relabel(
     torch.set_num_threads(1)
     experts = [Expert() for _ in tasks]
     rngs = [np.random.default_rng([seed, 2]) for _, seed in tasks]
-    records = [{"observation": [], "expert_plan": [], "temporal": []} for _ in tasks]
+    records = [
+        {"observation": [], "expert_plan": [], "temporal": [], "held_back": []} for _ in tasks
+    ]
 
     def label(i: int, env: PlanEnv, obs: np.ndarray, plan: np.ndarray) -> np.ndarray:
         expert_plan, temporal = experts[i].plan_with_temporal(env)
         records[i]["observation"].append(obs)
         records[i]["expert_plan"].append(expert_plan)
         records[i]["temporal"].append(temporal)
+        records[i]["held_back"].append(experts[i].held_back)
         return expert_plan if rngs[i].random() < expert_prob else plan
 
     metrics = run_lockstep(
@@ -126,7 +134,11 @@ def _relabel(
         on_step=label,
     )
     return [
-        {**{k: np.stack(v).astype(np.float32) for k, v in rec.items()}, "success": m.success}
+        {
+            **{k: np.stack(rec[k]).astype(np.float32) for k in FRAME_KEYS},
+            "held_back": np.array(rec["held_back"], dtype=bool),
+            "success": m.success,
+        }
         for rec, m in zip(records, metrics, strict=True)
     ]
 
@@ -161,12 +173,16 @@ def relabel_rollouts(
         for t, ep in zip(chunk, part, strict=True)
     }
     frames = FrameBuilder(cfg.filter, np.random.default_rng([cfg.seed, seeds[0]]))
-    successes = dict.fromkeys(cfg.families, 0)
+    successes, held_back, plans = (dict.fromkeys(cfg.families, 0) for _ in range(3))
     for family, seed in tasks:
         ep = by_task[(family, seed)]
         successes[family] += ep["success"]
+        held_back[family] += int(ep["held_back"].sum())
+        plans[family] += len(ep["held_back"])
         lateral = np.abs(ep["observation"][:, 0, EGO_LATERAL])
-        frames.add(ep, family, seed, eligible=lateral <= cfg.max_lateral)
+        # a label where oncoming traffic changed the expert's decision would teach imitation the
+        # waits and aborts it must not see: those frames are dropped
+        frames.add(ep, family, seed, eligible=(lateral <= cfg.max_lateral) & ~ep["held_back"])
     rates = {f: 100.0 * n / cfg.episodes for f, n in successes.items()}
     meta = {
         "config": to_dict(cfg),
@@ -176,6 +192,7 @@ def relabel_rollouts(
         "seeds": [seeds[0], seeds[-1]],
         "filter": {**asdict(frames.stats), "kept": frames.stats.kept},
         "planner_success": rates,
+        "oncoming_decisions_dropped": {f: held_back[f] / max(plans[f], 1) for f in cfg.families},
     }
     write_dataset(out, frames.build(), meta)
     return rates

@@ -133,3 +133,29 @@ def test_max_lateral_keeps_only_states_near_the_lane_centre(demos, planner, tmp_
     assert float(lateral[2.0].max()) > 0.25  # the planner did leave its lane centre
     assert len(lateral[0.25]) and float(lateral[0.25].max()) <= 0.25
     assert len(lateral[0.25]) < len(lateral[2.0])
+
+
+def test_frames_where_oncoming_traffic_changed_the_decision_are_dropped(planner, tmp_path):
+    """A demo family whose oncoming traffic meets the manoeuvre: the expert holds back at some
+    of the planner's states, and exactly those frames never reach the aggregated data."""
+    from rl_bridge.dagger import relabel_rollouts
+
+    family = tmp_path / "busy.yaml"
+    family.write_text(
+        "role: demo\noncoming_count: [2, 3]\noncoming_first_meet: [3.0, 6.0]\n"
+        "oncoming_gap: [40.0, 60.0]\n"
+    )
+    cfg = load_config(
+        DaggerConfig,
+        None,
+        [f"families=[{family}]", "episodes=4", "workers=1", "filter.enabled=false"],
+    )
+    rates = relabel_rollouts(cfg, str(planner), list(range(60_000, 60_004)), tmp_path / "d", 5)
+    kept = DemoDataset.load(tmp_path / "d")
+    share = kept.meta["oncoming_decisions_dropped"][str(family)]
+    assert 0 < share < 1 and set(rates) == {str(family)}
+    # with the filter off, every frame but the held-back ones is kept
+    eligible = kept.meta["filter"]["frames"]
+    assert len(kept.frames["observation"]) == eligible
+    total = eligible / (1 - share)
+    assert total - eligible == pytest.approx(share * total) and total - eligible >= 1
