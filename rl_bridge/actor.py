@@ -49,8 +49,9 @@ class ActorConfig:
     min_std_sample: float = param(0.1, "std floor of sampled transitions (normalised)", ge=0)
     min_std_logprob: float = param(0.1, "std floor when evaluating log-probs (normalised)", gt=0)
     anchor_temperature: float = param(
-        1.0,
-        "the anchor is sampled from softmax(logits / this); below 1 explores nearer argmax",
+        2.0,
+        "the anchor is sampled from softmax(logits / this); above 1 explores further from "
+        "argmax (a well-fitted classifier gives the abort's anchor 0.1 % at 1, 0.9 % at 2)",
         gt=0,
     )
 

@@ -31,7 +31,7 @@ def _explore(actor: BridgeActor, obs: torch.Tensor) -> TensorDict:
         return actor(td)
 
 
-@pytest.mark.parametrize(("finetune_steps", "temperature"), [(5, 1.0), (2, 1.0), (5, 0.5)])
+@pytest.mark.parametrize(("finetune_steps", "temperature"), [(5, 1.0), (2, 1.0), (5, 0.5), (5, 2.0)])
 def test_recomputed_log_probs_equal_collected(finetune_steps, temperature):
     cfg = ActorConfig(finetune_steps=finetune_steps, anchor_temperature=temperature)
     actor = BridgeActor(_planner(), cfg)

@@ -50,7 +50,7 @@ class TrainEnvConfig:
         ["oncoming", "abort", "clear", "parked", "stop-and-go"],
         "training families, names or YAML paths (no held_out)",
     )
-    weights: list[float] = param([0.3, 0.3, 0.13, 0.13, 0.14], "share of episodes of each family")
+    weights: list[float] = param([0.4, 0.4, 0.07, 0.07, 0.06], "share of episodes of each family")
     reward: dict[str, float] = param(
         {}, "reward weights overriding every training family's (env.reward.collision=-20)"
     )

@@ -35,7 +35,7 @@ CHECKPOINT_KIND = "finetune"
 
 @dataclass
 class OptimConfig:
-    lr_actor: float = param(3e-5, "AdamW learning rate of the scene encoder and denoiser", gt=0)
+    lr_actor: float = param(1e-4, "AdamW learning rate of the scene encoder and denoiser", gt=0)
     lr_classifier: float | None = param(
         None, "AdamW learning rate of the anchor classifier (null: lr_actor)", gt=0
     )
