@@ -31,7 +31,9 @@ def _explore(actor: BridgeActor, obs: torch.Tensor) -> TensorDict:
         return actor(td)
 
 
-@pytest.mark.parametrize(("finetune_steps", "temperature"), [(5, 1.0), (2, 1.0), (5, 0.5), (5, 2.0)])
+@pytest.mark.parametrize(
+    ("finetune_steps", "temperature"), [(5, 1.0), (2, 1.0), (5, 0.5), (5, 2.0)]
+)
 def test_recomputed_log_probs_equal_collected(finetune_steps, temperature):
     cfg = ActorConfig(finetune_steps=finetune_steps, anchor_temperature=temperature)
     actor = BridgeActor(_planner(), cfg)
@@ -45,11 +47,10 @@ def test_recomputed_log_probs_equal_collected(finetune_steps, temperature):
 
 def test_collected_log_probs_are_the_gaussian_densities():
     planner = _planner()
-    actor = BridgeActor(
-        planner, ActorConfig(finetune_steps=None, min_std_sample=0.0, min_std_logprob=1e-3)
-    )
+    cfg = ActorConfig(finetune_steps=None, min_std_sample=0.0, min_std_logprob=1e-3)
+    actor = BridgeActor(planner, cfg)
     td = _explore(actor, random_obs(4))
-    logits = planner.anchor_logits(planner.encode(td[keys.OBSERVATION]))
+    logits = planner.anchor_logits(planner.encode(td[keys.OBSERVATION])) / cfg.anchor_temperature
     expected = torch.distributions.Categorical(logits=logits).log_prob(td[keys.ANCHOR])
     torch.testing.assert_close(td[keys.LOG_PROB][:, 0], expected)
     assert torch.equal(td[keys.CHAIN][:, 0], planner.anchors[td[keys.ANCHOR]])
