@@ -18,7 +18,7 @@ env:
 collector:
   workers: 2
   frames_per_batch: 640
-  total_frames: 128000
+  total_frames: 64000
 loss:
   il_coef: 0.3        # the imitation regulariser's weight (docs/history.md: 0.3 against 0.1)
 optim:

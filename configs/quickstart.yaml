@@ -2,7 +2,7 @@
 # evaluation of expert / pretrained / fine-tuned on the demo and training families, 50 episodes
 # each. The same scenario definitions, pretraining and fine-tuning recipe as the default run, on
 # smaller budgets: 300 demonstration episodes per demo family (not 1,000), one cosine cycle of 15
-# pretraining epochs (the default: 14), 80,000 fine-tuning plans (not 128,000). Its imitation
+# pretraining epochs (the default: 14), 51,200 fine-tuning plans (not 64,000). Its imitation
 # planner fits its demonstrations and still fails `oncoming` and `abort`, which no demonstration
 # shows (README "The quickstart").
 # Everything lands in `out`; running the command again resumes.
@@ -21,7 +21,7 @@ finetune:
   threads: 2
   collector:
     frames_per_batch: 640
-    total_frames: 80000
+    total_frames: 51200
 eval:
   episodes: 50
   # held-out families (abort-hard, oncoming-hard) are left to evaluate.py: they would add a third
