@@ -1,6 +1,6 @@
 # The baselines sweep (README "Results"): the default pipeline (configs/collect.yaml,
 # pretrain.yaml, finetune.yaml: 1,000 demonstration episodes of each of clear, parked and
-# stop-and-go, 14 pretraining epochs at lr 2e-3, 128,000 fine-tuning plans), 6 fine-tuning
+# stop-and-go, 14 pretraining epochs at lr 2e-3, 64,000 fine-tuning plans), 6 fine-tuning
 # variants x 3 seeds, every run evaluated on 200 episodes per family. Each seed's demonstrations
 # and imitation planner are shared by the four bridge variants; the Gaussian ones use the same
 # demonstrations (BC, IL term) but not the planner.

@@ -1,6 +1,6 @@
 # The default pipeline over 3 seeds, the README's top table: configs/collect.yaml, pretrain.yaml
 # and finetune.yaml as they are (1,000 demonstration episodes of each demo family, 14 pretraining
-# epochs, 128,000 fine-tuning plans), each seed's imitation and fine-tuned planners evaluated on
+# epochs, 64,000 fine-tuning plans), each seed's imitation and fine-tuned planners evaluated on
 # 200 episodes of every family. One seed should cost about an hour here (estimated: collection
 # 3.5 min, pretraining 15, fine-tuning 20-25 with its validations, two evaluations of 2-5). Run
 # it in the background, one seed at a time if need be
