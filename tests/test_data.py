@@ -68,7 +68,7 @@ def test_missing_empty_corrupt_and_mismatched_datasets(tmp_path):
         write_dataset(tmp_path / "d", demo_frames(40), {})
     ds = DemoDataset.load(tmp_path / "d")
     with pytest.raises(DatasetError, match="does not match"):
-        ds.check_layout((11, 9), 21)
+        ds.check_layout((11, 8), 21)
     meta = json.loads((tmp_path / "d" / "meta.json").read_text())
     (tmp_path / "d" / "meta.json").write_text(json.dumps({**meta, "frames": 41}))
     with pytest.raises(DatasetError, match="truncated or was modified"):
