@@ -344,6 +344,8 @@ def test_full_disk_stops_in_one_line_and_keeps_the_last_checkpoint(server, demos
     """Resumed with files capped below a checkpoint's size, as on a full disk: the first save
     fails, the run stops with one line and exit code 2, and last.pt is untouched."""
     pretrain(_pretrain_cfg(demos, tmp_path, "optim.epochs=2"))
+    # as if a 3-epoch run had stopped after epoch 2 (--resume keeps the saved config)
+    save_config(_pretrain_cfg(demos, tmp_path, "optim.epochs=3"), tmp_path)
     last = tmp_path / "checkpoints" / "last.pt"
     before = last.read_bytes()
     result = server.run(
