@@ -35,56 +35,21 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
-LANE_WIDTH = 4.0  # [m]
-EGO_LANE_Y = 4.0  # [m] centre of the ego lane
-ONCOMING_LANE_Y = 0.0  # [m] centre of the oncoming lane
-ROAD_Y_MIN = ONCOMING_LANE_Y - LANE_WIDTH / 2  # [m] left road edge (seen from the ego)
-ROAD_Y_MAX = EGO_LANE_Y + LANE_WIDTH / 2  # [m] right road edge
-CENTRE_LINE_Y = (EGO_LANE_Y + ONCOMING_LANE_Y) / 2  # [m] ego centre beyond it: in oncoming lane
-EGO_START_X = 50.0  # [m]
-VEHICLE_LENGTH = 5.0  # [m] highway-env's Vehicle.LENGTH
-COMFORT_DECEL = 4.0  # [m/s^2] braking every start must allow
-STOP_MARGIN = 5.0  # [m]
+from envs.geometry import CENTRE_LINE_Y as CENTRE_LINE_Y
+from envs.geometry import EGO_LANE_Y as EGO_LANE_Y
+from envs.geometry import EGO_START_X as EGO_START_X
+from envs.geometry import LANE_WIDTH as LANE_WIDTH
+from envs.geometry import ONCOMING_LANE_Y as ONCOMING_LANE_Y
+from envs.geometry import ROAD_Y_MAX as ROAD_Y_MAX
+from envs.geometry import ROAD_Y_MIN as ROAD_Y_MIN
+from envs.geometry import VEHICLE_LENGTH as VEHICLE_LENGTH
+from envs.scenario_checks import BOUNDS as BOUNDS
+from envs.scenario_checks import ROLES as ROLES
+from envs.scenario_checks import TRAFFIC_MODELS as TRAFFIC_MODELS
+from envs.scenario_checks import ScenarioError as ScenarioError
+from envs.scenario_checks import validate as validate
+
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
-ROLES = ("demo", "train", "held_out")
-TRAFFIC_MODELS = ("scripted", "idm")
-# Physical bounds of every number, [low, high] inclusive (a range's both ends): they keep an
-# episode small and finite (at most 10 vehicles per role, 5 simulated minutes) and its scene
-# drivable, and they refuse NaN and inf.
-BOUNDS: dict[str, tuple[float, float]] = {
-    "route_length": (50.0, 5_000.0),
-    "time_limit": (1.0, 300.0),
-    "speed_limit": (1.0, 40.0),
-    "ego_speed": (0.0, 40.0),
-    "ego_lateral_offset": (0.0, LANE_WIDTH / 2),
-    "ego_heading_error": (0.0, 0.3),
-    "ego_pull_out": (0.0, LANE_WIDTH),
-    "ego_pull_out_heading": (0.0, 0.5),
-    "lead_count": (1, 10),
-    "lead_speed": (0.0, 40.0),
-    "lead_gap": (0.0, 1_000.0),
-    "lead_spacing": (2 * VEHICLE_LENGTH, 500.0),
-    "oncoming_count": (0, 10),
-    "oncoming_speed": (0.0, 40.0),
-    "oncoming_first_meet": (0.0, 300.0),
-    "oncoming_gap": (2 * VEHICLE_LENGTH, 1_000.0),
-    "lead_stop_at": (0.0, 300.0),
-    "lead_stop_duration": (0.0, 300.0),
-    "lead_stop_decel": (0.1, 10.0),
-    "lead_start_accel": (0.1, 10.0),
-    "oncoming_surge": (0.0, 20.0),
-    "oncoming_surge_accel": (0.1, 10.0),
-    "oncoming_surge_trigger": (0.1, LANE_WIDTH),
-    "traffic.lead_speed_period": (0.0, 300.0),
-    **{
-        f"reward.{k}": (-1_000.0, 1_000.0)
-        for k in ("progress", "collision", "offroad", "oncoming_lane", "jerk", "completion")
-    },
-}
-
-
-class ScenarioError(ValueError):
-    """A scenario file or config is malformed; the message names the file (if any) and field."""
 
 
 def _help(text: str) -> dict[str, str]:
@@ -238,98 +203,6 @@ class ScenarioConfig:
         reach = (self.ego_speed[1] + self.oncoming_speed[1]) * self.oncoming_first_meet[1]
         tail = self.oncoming_count[1] * self.oncoming_gap[1]
         return EGO_START_X + max(self.route_length + 200.0, reach + tail + 100.0)
-
-
-def _check_range(name: str, value: tuple[float, float], minimum: float = 0.0) -> None:
-    if len(value) != 2 or not (minimum <= value[0] <= value[1]):
-        raise ScenarioError(
-            f"field '{name}': must be a range [low, high] with {minimum} <= low <= high, "
-            f"got {list(value)}"
-        )
-
-
-def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ScenarioError(f"field '{name}': {value!r} is not one of {', '.join(allowed)}")
-
-
-def _check_bounds(cfg: ScenarioConfig) -> None:
-    """Every number is a finite value (or range) within its physical bounds."""
-    for key, (low, high) in BOUNDS.items():
-        value = cfg
-        for part in key.split("."):
-            value = getattr(value, part)
-        values = value if isinstance(value, tuple) else (value,)
-        kind = int if isinstance(low, int) else float
-        for v in values:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not low <= v <= high:
-                raise ScenarioError(
-                    f"field '{key}': must be within [{low}, {high}] ({kind.__name__}), "
-                    f"got {list(values) if isinstance(value, tuple) else value}"
-                )
-            if kind is int and v != int(v):
-                raise ScenarioError(f"field '{key}': must be whole numbers, got {list(values)}")
-
-
-def validate(cfg: ScenarioConfig) -> None:
-    """Raise ScenarioError when a scenario is malformed or could be finished without overtaking."""
-    for f in fields(cfg):
-        if isinstance(getattr(cfg, f.name), tuple):
-            _check_range(f.name, getattr(cfg, f.name))
-    _check_bounds(cfg)
-    _check_choice("role", cfg.role, ROLES)
-    _check_choice("traffic.leads", cfg.traffic.leads, TRAFFIC_MODELS)
-    _check_choice("traffic.oncoming", cfg.traffic.oncoming, TRAFFIC_MODELS)
-    _check_traffic(cfg)
-    _check_solvable(cfg)
-    _check_start(cfg)
-
-
-def _check_traffic(cfg: ScenarioConfig) -> None:
-    """The driver models and their options fit together."""
-    if cfg.traffic.leads == "idm" and cfg.lead_speed[0] <= 0:
-        raise ScenarioError(
-            "field 'traffic.leads': idm leads need lead_speed low > 0 (parked leads are scripted)"
-        )
-    if cfg.lead_stop:
-        if cfg.traffic.leads != "scripted":
-            raise ScenarioError("field 'lead_stop': a stopping column is scripted (traffic.leads)")
-        if cfg.lead_speed[0] <= 0:
-            raise ScenarioError("field 'lead_stop': needs a moving column, lead_speed low > 0")
-    if cfg.oncoming_surge[1] > 0 and cfg.traffic.oncoming != "scripted":
-        raise ScenarioError("field 'oncoming_surge': surging drivers are scripted")
-
-
-def _check_solvable(cfg: ScenarioConfig) -> None:
-    """Every sampled scene can be solved, and only by overtaking."""
-    if cfg.lead_speed[1] > cfg.speed_limit:
-        raise ScenarioError(
-            f"field 'lead_speed': high {cfg.lead_speed[1]} m/s exceeds speed_limit "
-            f"{cfg.speed_limit} m/s, so there would be nothing to overtake"
-        )
-    # A stop behind the lead must be possible at a comfortable deceleration, whatever is sampled.
-    stop = (cfg.ego_speed[1] - cfg.lead_speed[0]) ** 2 / (2 * COMFORT_DECEL) + STOP_MARGIN
-    if cfg.lead_gap[0] - VEHICLE_LENGTH < stop:
-        raise ScenarioError(
-            f"field 'lead_gap': low {cfg.lead_gap[0]} m leaves no room to stop behind the lead "
-            f"from ego_speed high {cfg.ego_speed[1]} m/s (needs >= {stop + VEHICLE_LENGTH:.0f} m)"
-        )
-    # Never overtaking: the ego ends at least one vehicle length behind the first lead.
-    best_keep = cfg.lead_gap[1] + cfg.lead_speed[1] * cfg.time_limit - VEHICLE_LENGTH
-    if best_keep >= cfg.route_length:
-        raise ScenarioError(
-            f"field 'route_length': a planner that never overtakes could reach {best_keep:.0f} m "
-            f"of the {cfg.route_length:.0f} m route; slow the leads or shorten time_limit"
-        )
-
-
-def _check_start(cfg: ScenarioConfig) -> None:
-    """The ego starts on the road: in its lane, or pulled out no further than the oncoming lane."""
-    if cfg.ego_lateral_offset + cfg.ego_pull_out[1] > LANE_WIDTH:
-        raise ScenarioError(
-            "field 'ego_pull_out': high plus ego_lateral_offset must stay on the road, at most "
-            f"the oncoming lane's centre (<= {LANE_WIDTH:.0f} m)"
-        )
 
 
 def _is_path(spec: str | Path) -> bool:

@@ -37,7 +37,7 @@ from envs.observation import EGO_LATERAL
 from envs.rollout import POOL, run_lockstep
 from envs.seeds import SEED_RANGES
 from envs.wrappers import PlanEnv
-from rl_bridge.checkpoint import finished, load_checkpoint
+from rl_bridge.checkpoint import Checkpoint, finished, load_checkpoint
 from rl_bridge.collect import FilterConfig, FrameBuilder
 from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset, write_dataset
@@ -198,6 +198,30 @@ def relabel_rollouts(
     return rates
 
 
+def _round_config(
+    cfg: DaggerConfig, init: Checkpoint, run: Path, planner: str, r: int
+) -> PretrainConfig:
+    """Round r's training: a warm start from ``planner`` on demonstrations + rounds 0..r."""
+    return PretrainConfig(
+        data=cfg.data,
+        aggregate=[str(run / f"round_{i}" / "demos") for i in range(r + 1)],
+        init=planner,
+        out=str(run / f"round_{r}" / "pretrain"),
+        seed=cfg.seed,
+        threads=cfg.threads,
+        planner=from_dict(PlannerConfig, init.config["planner"]),
+        # the swap the planner was pretrained with (none before the option existed)
+        ego_motion_swap=init.config.get("ego_motion_swap", 0.0),
+        optim=PretrainOptimConfig(
+            lr=cfg.train.lr,
+            batch_size=cfg.train.batch_size,
+            epochs=cfg.train.epochs,
+            t0=cfg.train.epochs,
+            t_mult=1,
+        ),
+    )
+
+
 def final_checkpoint(out: str | Path) -> Path:
     """Where a finished aggregation run keeps its planner."""
     return Path(out) / "checkpoints" / "best.pt"
@@ -244,24 +268,7 @@ def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
             }
         )
         (run / "rounds.json").write_text(json.dumps(summary, indent=2) + "\n")
-        round_cfg = PretrainConfig(
-            data=cfg.data,
-            aggregate=[str(run / f"round_{i}" / "demos") for i in range(r + 1)],
-            init=planner,
-            out=str(run / f"round_{r}" / "pretrain"),
-            seed=cfg.seed,
-            threads=cfg.threads,
-            planner=from_dict(PlannerConfig, init.config["planner"]),
-            # the swap the planner was pretrained with (none before the option existed)
-            ego_motion_swap=init.config.get("ego_motion_swap", 0.0),
-            optim=PretrainOptimConfig(
-                lr=cfg.train.lr,
-                batch_size=cfg.train.batch_size,
-                epochs=cfg.train.epochs,
-                t0=cfg.train.epochs,
-                t_mult=1,
-            ),
-        )
+        round_cfg = _round_config(cfg, init, run, planner, r)
         last = Path(round_cfg.out) / "checkpoints" / "last.pt"
         if not finished(last, "epoch", cfg.train.epochs):
             pretrain(round_cfg, resume=last.exists())
