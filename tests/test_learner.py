@@ -158,3 +158,38 @@ def test_a_worker_that_fails_to_start_stops_the_run_within_seconds(setup):
     assert time.perf_counter() - start < 60
     time.sleep(1.0)
     assert not mp.active_children()
+
+
+def test_a_worker_that_raises_mid_run_ends_it_in_one_line(setup, tmp_path, monkeypatch, capfd):
+    """An env that raises in a worker's 3rd plan: the run stops with the error's own line and the
+    file that holds its traceback, and nothing of the traceback reaches the terminal. The
+    workers are forked here so that they inherit the patched env (real runs spawn them)."""
+    import multiprocessing as mp
+
+    from envs.overtaking import OvertakingEnv
+    from rl_bridge.train.collection import CollectorError, WorkerLogs, batches
+
+    advance = OvertakingEnv.advance
+
+    def failing(self, action):
+        if self.time > 1.0:
+            raise ValueError("boom in the env")
+        return advance(self, action)
+
+    monkeypatch.setattr(OvertakingEnv, "advance", failing)
+    cfg, _ = setup
+    actor = Learner(cfg, torch.device("cpu")).kit.collect_actor
+    logs = WorkerLogs(tmp_path / "workers")
+    mp.set_start_method("fork", force=True)
+    try:
+        with (
+            pytest.raises(CollectorError, match=r"ValueError: boom in the env; its traceback: "),
+            open_collector(cfg.collector, cfg.env, actor, 0, 0, 1, logs) as collector,
+        ):
+            for _ in batches(collector, logs):
+                pass
+    finally:
+        mp.set_start_method(None, force=True)
+    assert "Traceback" not in capfd.readouterr().err
+    (log,) = (tmp_path / "workers").glob("worker-*.log")
+    assert "boom in the env" in log.read_text()

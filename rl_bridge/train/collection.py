@@ -14,6 +14,8 @@ import functools
 import multiprocessing as mp
 import os
 import socket
+import sys
+import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -202,12 +204,13 @@ def open_collector(
     seed: int,
     start_frames: int,
     threads: int,
+    logs: WorkerLogs | None = None,
 ) -> Iterator[BaseCollector]:
     """The collector of ``cfg.backend``, from ``start_frames`` to ``cfg.total_frames``; on exit
     its workers stop, and a Ray runtime it started is shut down.
 
     ``policy`` must live on the CPU: the workers run it there, and ``update_policy_weights_()``
-    sends them its current weights.
+    sends them its current weights. With ``logs``, each local worker writes its stderr there.
     """
     n = cfg.workers
     # a Ray actor runs in its node's working directory, not this one: scenario paths go absolute
@@ -223,6 +226,7 @@ def open_collector(
                 frames_per_batch=cfg.frames_per_batch,
                 total_frames=frames,
                 num_threads=threads,  # torchrl sets this process's threads to it; workers get 1
+                init_fn=logs,
             )
         try:
             yield collector
@@ -276,22 +280,51 @@ def worker_start() -> Iterator[None]:
         ) from None
 
 
+@dataclass(frozen=True)
+class WorkerLogs:
+    """Where each local collector worker writes its stderr (warnings, and the traceback of the
+    error that kills it), one file per process: a failed run then ends in one line that names
+    the error and the file, not in a worker's traceback printed over the progress bar."""
+
+    folder: Path
+    since: float = field(default_factory=time.time)
+
+    def __call__(self) -> None:
+        """torchrl's ``init_fn``: runs in each worker before it builds its envs."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        sys.stderr = open(self.folder / f"worker-{os.getpid()}.log", "a", buffering=1)  # noqa: SIM115 (the worker's stderr until it exits)
+
+    def last_error(self) -> str | None:
+        """'<error line>; its traceback: <file>' of the newest log of this run that holds a
+        traceback (a worker killed by a signal leaves none)."""
+        logs = self.folder.glob("worker-*.log") if self.folder.is_dir() else []
+        recent = [p for p in logs if p.stat().st_mtime >= self.since]
+        for path in sorted(recent, key=lambda p: p.stat().st_mtime, reverse=True):
+            lines = path.read_text(errors="replace").strip().splitlines()
+            if any(line.startswith("Traceback") for line in lines):
+                return f"{lines[-1].strip()}; its traceback: {path}"
+        return None
+
+
 @contextmanager
-def worker_failures() -> Iterator[None]:
-    """A dead collector worker inside the block -> CollectorError with the failure's first line
-    (wrap only collector calls: a RuntimeError of the learner's must not read as a worker's)."""
+def worker_failures(logs: WorkerLogs | None = None) -> Iterator[None]:
+    """A dead collector worker inside the block -> CollectorError with its error line from
+    ``logs``, else the collector's (wrap only collector calls: a RuntimeError of the learner's
+    must not read as a worker's)."""
     try:
         yield
     except _failure_types() as exc:  # "At least one process failed: worker 0 (exit code -9)."
         reason = str(exc).strip().splitlines()[0].split(". ")[0].rstrip(".")
-        raise CollectorError(f"a collector worker failed ({reason})") from None
+        raise CollectorError(
+            f"a collector worker failed ({(logs and logs.last_error()) or reason})"
+        ) from None
 
 
-def batches(collector: BaseCollector) -> Iterator[TensorDictBase]:
+def batches(collector: BaseCollector, logs: WorkerLogs | None = None) -> Iterator[TensorDictBase]:
     """The collector's batches; a failed worker -> CollectorError."""
     it = iter(collector)
     while True:
-        with worker_failures():
+        with worker_failures(logs):
             try:
                 batch = next(it)
             except StopIteration:
@@ -299,10 +332,10 @@ def batches(collector: BaseCollector) -> Iterator[TensorDictBase]:
         yield batch
 
 
-def sync_weights(collector: BaseCollector) -> None:
+def sync_weights(collector: BaseCollector, logs: WorkerLogs | None = None) -> None:
     """Send the collectors' actor weights to every worker; a dead one -> CollectorError (under
     Ray a worker that dies between batches is first seen here)."""
-    with worker_failures():
+    with worker_failures(logs):
         collector.update_policy_weights_()
 
 

@@ -32,6 +32,7 @@ from rl_bridge.train.collection import (
     CollectorConfig,
     CollectorError,
     TrainEnvConfig,
+    WorkerLogs,
     batches,
     log_batch,
     open_collector,
@@ -154,20 +155,17 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     counters = learner.counters
     n_iters = -(-cfg.collector.total_frames // cfg.collector.frames_per_batch)
     bar = tqdm(total=n_iters, initial=counters["iteration"], desc="finetune", unit="iter")
+    logs = WorkerLogs(Path(cfg.out) / "workers")
     try:
+        actor, frames = learner.kit.collect_actor, counters["frames"]
         with open_collector(
-            cfg.collector,
-            cfg.env,
-            learner.kit.collect_actor,
-            cfg.seed,
-            counters["frames"],
-            cfg.threads,
+            cfg.collector, cfg.env, actor, cfg.seed, frames, cfg.threads, logs
         ) as collector:
             tick = time.monotonic()
-            for batch in batches(collector):
+            for batch in batches(collector, logs):
                 collect_s = time.monotonic() - tick
                 stats = learner.iteration(batch)
-                sync_weights(collector)
+                sync_weights(collector, logs)
                 learn_s = time.monotonic() - tick - collect_s
                 step = counters["frames"]
                 _log_iteration(logger, cfg, batch, stats, (collect_s, learn_s), learner, step)
