@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 from rl_bridge.errors import UserError
 from rl_bridge.pipeline import write_json
-from rl_bridge.report.sweep import finetune_curves
+from rl_bridge.report.sweep_runs import finetune_curves
 
 if TYPE_CHECKING:
     from rl_bridge.sweep import Run

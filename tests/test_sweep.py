@@ -19,11 +19,11 @@ from rl_bridge.report.curves import read_scalars
 from rl_bridge.report.sweep import (
     aggregate_runs,
     bootstrap_interval,
-    load_runs,
     seed_curves,
     sweep_cost_s,
     write_sweep_report,
 )
+from rl_bridge.report.sweep_runs import load_runs
 from rl_bridge.sweep import SweepConfig, _content, plan_sweep, run_sweep
 from rl_bridge.sweep_ledger import record as ledger_record
 

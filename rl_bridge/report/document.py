@@ -12,7 +12,7 @@ from envs.overtaking import CONTROL_FREQUENCY
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.errors import UserError
 from rl_bridge.report.curves import plot_run
-from rl_bridge.report.episode import episode_gif
+from rl_bridge.report.episode import EpisodeGif, episode_gif
 from rl_bridge.report.results import (
     EvalResult,
     by_kind,
@@ -76,6 +76,30 @@ def build_report(
     order = by_kind([e.planner for e in evals], kinds)
     evals = sorted(evals, key=lambda e: order.index(e.planner))
 
+    lines = _results_section(evals, labels, out_dir)
+    if gif_specs:
+        ordered = by_kind(gif_specs, kinds)
+        gif = episode_gif(
+            [(labels[s], s) for s in ordered],
+            out_dir,
+            gif_family,
+            gif_seed,
+            gif_search,
+            control_steps,
+            _improvement(ordered, kinds),
+        )
+        lines += _episode_section(gif, len(ordered), control_steps)
+    lines += _curves_section(runs, out_dir)
+
+    report = out_dir / "report.md"
+    report.write_text("\n".join(lines).rstrip() + "\n")
+    return report
+
+
+def _results_section(
+    evals: Sequence[EvalResult], labels: dict[str, str], out_dir: Path
+) -> list[str]:
+    """The report's title, its results table, where each planner came from, the success plot."""
     lines = [
         "# rl-bridge evaluation report",
         "",
@@ -95,36 +119,31 @@ def build_report(
         wall = f", {e.wall_s:.0f} s" if e.wall_s is not None else ""
         lines.append(f"- {labels[e.planner]}: `{e.planner}`{where}{wall}")
     plot_success(evals, labels, out_dir / "success.png")
-    lines += ["", "![success rate per family](success.png)", ""]
+    return [*lines, "", "![success rate per family](success.png)", ""]
 
-    if gif_specs:
-        ordered = by_kind(gif_specs, kinds)
-        g = episode_gif(
-            [(labels[s], s) for s in ordered],
-            out_dir,
-            gif_family,
-            gif_seed,
-            gif_search,
-            control_steps,
-            _improvement(ordered, kinds),
-        )
-        playback = "Played at twice real time."
-        if len(ordered) > 1:
-            playback = "Planners top to bottom, in sync, played at twice real time."
-        lines += [
-            f"## One episode: {g.family}, seed {g.seed}",
-            "",
-            f"![{g.family} seed {g.seed}]({g.gif.name})",
-            "",
-            f"Seed {g.seed}: {g.why}. {playback} The magenta line is the plan being tracked (the "
-            "ego's pose when it planned, then the plan's 10 path points), replanned every "
-            f"{control_steps / CONTROL_FREQUENCY:.1f} s. Still at the first episode's end: "
-            f"[{g.still.name}]({g.still.name}).",
-            "",
-            *(f"- {label}: {text}" for label, text in g.outcomes),
-            "",
-        ]
 
+def _episode_section(g: EpisodeGif, n_planners: int, control_steps: int) -> list[str]:
+    """The episode GIF and what each planner did in it."""
+    playback = "Played at twice real time."
+    if n_planners > 1:
+        playback = "Planners top to bottom, in sync, played at twice real time."
+    return [
+        f"## One episode: {g.family}, seed {g.seed}",
+        "",
+        f"![{g.family} seed {g.seed}]({g.gif.name})",
+        "",
+        f"Seed {g.seed}: {g.why}. {playback} The magenta line is the plan being tracked (the "
+        "ego's pose when it planned, then the plan's 10 path points), replanned every "
+        f"{control_steps / CONTROL_FREQUENCY:.1f} s. Still at the first episode's end: "
+        f"[{g.still.name}]({g.still.name}).",
+        "",
+        *(f"- {label}: {text}" for label, text in g.outcomes),
+        "",
+    ]
+
+
+def _curves_section(runs: Sequence[str | Path], out_dir: Path) -> list[str]:
+    """One learning-curve plot per run (file names kept apart when two runs share a name)."""
     curves = []
     taken: set[str] = set()
     for run in map(Path, runs):
@@ -139,12 +158,7 @@ def build_report(
             curves.append(f"![learning curves of {run}]({png.name})")
         else:
             curves.append(f"No TensorBoard scalars in `{run}/tensorboard`.")
-    if curves:
-        lines += ["## Learning curves", "", *(c + "\n" for c in curves)]
-
-    report = out_dir / "report.md"
-    report.write_text("\n".join(lines).rstrip() + "\n")
-    return report
+    return ["## Learning curves", "", *(c + "\n" for c in curves)] if curves else []
 
 
 def evaluation_report(
