@@ -30,7 +30,7 @@ def main() -> None:
     if cfg.ray.address is None:
         run_sweep(cfg)
     else:
-        from rl_bridge.sweep_ray import run_sweep_ray
+        from rl_bridge.sweep.ray_jobs import run_sweep_ray
 
         run_sweep_ray(cfg, cfg.ray.address)
     print(f"report: {write_sweep_report(cfg.out)}")

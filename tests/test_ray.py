@@ -150,7 +150,7 @@ def test_a_dead_ray_actor_stops_the_run_with_last_pt_saved(head, tmp_path):
 
 
 def test_the_tiny_sweep_runs_as_ray_tasks(head, tmp_path, monkeypatch):
-    from rl_bridge.sweep_ray import plan_jobs, run_sweep_ray
+    from rl_bridge.sweep.ray_jobs import plan_jobs, run_sweep_ray
 
     monkeypatch.chdir(ROOT)
     sweep = ROOT / "configs" / "sweeps" / "tiny.yaml"

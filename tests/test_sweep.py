@@ -24,8 +24,9 @@ from rl_bridge.report.sweep import (
     write_sweep_report,
 )
 from rl_bridge.report.sweep_runs import load_runs
-from rl_bridge.sweep import SweepConfig, _content, plan_sweep, run_sweep
-from rl_bridge.sweep_ledger import record as ledger_record
+from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
+from rl_bridge.sweep.ledger import record as ledger_record
+from rl_bridge.sweep.plan import _content
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "sweeps" / "tiny.yaml"

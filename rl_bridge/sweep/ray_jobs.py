@@ -22,7 +22,9 @@ from typing import Any
 from rl_bridge.config import save_config
 from rl_bridge.errors import ConfigError, UserError
 from rl_bridge.pipeline import PipelineEvalConfig, evaluate_planner, run_stage, stage_done
-from rl_bridge.sweep import Run, Stage, SweepConfig, Timings, plan_sweep, write_manifest
+from rl_bridge.sweep.local import Timings, write_manifest
+from rl_bridge.sweep.plan import SweepConfig, plan_sweep
+from rl_bridge.sweep.runs import Run, Stage
 from rl_bridge.train.collection import RayConfig, connect_ray, import_ray
 
 

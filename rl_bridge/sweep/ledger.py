@@ -14,14 +14,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from rl_bridge.errors import UserError
 from rl_bridge.pipeline import write_json
 from rl_bridge.report.sweep_runs import finetune_curves
-
-if TYPE_CHECKING:
-    from rl_bridge.sweep import Run
+from rl_bridge.sweep.runs import Run
 
 LEDGER_VERSION = 1
 
