@@ -27,16 +27,13 @@ DataFrame every step, which dominates its step time.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.observation import ObservationType
 
 from envs.scenario import EGO_LANE_Y, LANE_WIDTH
-
-if TYPE_CHECKING:
-    from envs.overtaking import OvertakingEnv
 
 N_TOKENS = 11
 N_FEATURES = 9
@@ -110,10 +107,20 @@ def observation_space() -> spaces.Box:
     return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(N_TOKENS, N_FEATURES), dtype=np.float32)
 
 
-class TokenObservation(ObservationType):
-    """highway-env observation type wrapping ``encode`` for an ``OvertakingEnv``."""
+class ObservedScene(Protocol):
+    """What the observation reads of an env (``OvertakingEnv`` offers it), so this module need
+    not import the env that imports it."""
 
-    def __init__(self, env: OvertakingEnv, **kwargs: object) -> None:
+    def vehicle_states(self) -> tuple[np.ndarray, np.ndarray]: ...
+    def route_left_fraction(self) -> float: ...
+    def time_left_fraction(self) -> float: ...
+    def other_accelerations(self) -> np.ndarray: ...
+
+
+class TokenObservation(ObservationType):
+    """highway-env observation type wrapping ``encode`` for an env that offers ``ObservedScene``."""
+
+    def __init__(self, env: ObservedScene, **kwargs: object) -> None:
         super().__init__(env)
 
     def space(self) -> spaces.Box:

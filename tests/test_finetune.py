@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 
 from rl_bridge.policy import BridgePlanner, PlannerConfig
-from rl_bridge.train.learner import OptimConfig
+from rl_bridge.train.finetune_config import OptimConfig
 from rl_bridge.train.policy_kit import actor_optimizer
 from rl_bridge.train.validation import selection_score
 from rl_bridge.trajectory import Normalizer

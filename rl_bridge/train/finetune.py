@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -21,17 +20,12 @@ from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
 from envs.scenario import ScenarioError, family_name, with_reward
-from rl_bridge.actor import ActorConfig
 from rl_bridge.checkpoint import save_checkpoint
-from rl_bridge.config import param, save_config
+from rl_bridge.config import save_config
 from rl_bridge.errors import ConfigError
 from rl_bridge.families import TRAINABLE, load_families
-from rl_bridge.gaussian import GaussianConfig
-from rl_bridge.loss import PPOLossConfig
 from rl_bridge.train.collection import (
-    CollectorConfig,
     CollectorError,
-    TrainEnvConfig,
     WorkerLogs,
     batches,
     log_batch,
@@ -39,52 +33,14 @@ from rl_bridge.train.collection import (
     sync_weights,
 )
 from rl_bridge.train.common import resolve_device, seed_everything
-from rl_bridge.train.learner import Learner, OptimConfig, log_stats
+from rl_bridge.train.finetune_config import FinetuneConfig
+from rl_bridge.train.learner import Learner, log_stats
 from rl_bridge.train.validation import (
-    EvalConfig,
     evaluate_checkpoint,
     log_evaluation,
     selection_score,
     summary,
 )
-
-
-@dataclass
-class FinetuneConfig:
-    init: str = param("runs/pretrain/checkpoints/best.pt", "pretrained checkpoint to start from")
-    data: str | None = param(None, "demonstrations for the IL term (default: init's dataset)")
-    out: str = param("runs/finetune", "run directory")
-    seed: int = param(0, "seed of the run; worker w uses seed + w")
-    threads: int = param(
-        2,
-        "torch threads of the learner process: its update runs while the collector workers "
-        "wait, so 2 uses both cores of a 2-core CPU",
-        ge=1,
-    )
-    adapt_threads: bool = param(
-        True,
-        "run learner updates at one thread while that is faster (another process keeps a core "
-        "busy); false keeps `threads`, bit-reproducible whatever the machine's load",
-    )
-    device: str = param(
-        "cpu",
-        "the learner's device (networks, loss, optimiser); collectors and evaluation stay on "
-        "the CPU. auto: cuda when torch sees a GPU, else cpu",
-        choices=["cpu", "cuda", "auto"],
-    )
-    policy: str = param(
-        "bridge",
-        "the policy PPO trains: the pretrained bridge planner, or the Gaussian baseline "
-        "(init's encoder architecture, new weights; rl_bridge/gaussian.py)",
-        choices=["bridge", "gaussian"],
-    )
-    actor: ActorConfig = field(default_factory=ActorConfig)
-    gaussian: GaussianConfig = field(default_factory=GaussianConfig)
-    loss: PPOLossConfig = field(default_factory=PPOLossConfig)
-    optim: OptimConfig = field(default_factory=OptimConfig)
-    env: TrainEnvConfig = field(default_factory=TrainEnvConfig)
-    collector: CollectorConfig = field(default_factory=CollectorConfig)
-    eval: EvalConfig = field(default_factory=EvalConfig)
 
 
 def check_config(cfg: FinetuneConfig) -> None:

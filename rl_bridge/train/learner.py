@@ -8,9 +8,7 @@ batch arrives from the collectors on the CPU.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import torch
 from tensordict import TensorDictBase
@@ -20,38 +18,15 @@ from torchrl.record.loggers import TensorboardLogger
 
 from rl_bridge import keys
 from rl_bridge.checkpoint import Checkpoint, capture_rng, load_checkpoint, restore_rng
-from rl_bridge.config import param, to_dict
+from rl_bridge.config import to_dict
 from rl_bridge.errors import CheckpointError
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard
+from rl_bridge.train.finetune_config import FinetuneConfig
 from rl_bridge.train.policy_kit import PolicyKit, build_policy
 from rl_bridge.train.threads import ThreadTuner
 
-if TYPE_CHECKING:
-    from rl_bridge.train.finetune import FinetuneConfig
-
 CHECKPOINT_KIND = "finetune"
-
-
-@dataclass
-class OptimConfig:
-    lr_actor: float = param(1e-4, "AdamW learning rate of the scene encoder and denoiser", gt=0)
-    lr_classifier: float | None = param(
-        None, "AdamW learning rate of the anchor classifier (null: lr_actor)", gt=0
-    )
-    lr_critic: float = param(1e-3, "AdamW learning rate of the critic", gt=0)
-    epochs: int = param(2, "PPO epochs per collected batch", ge=1)
-    minibatch: int = param(64, "planning steps per PPO minibatch", ge=1)
-    gamma: float = param(0.99, "discount per planning step (0.5 s)", gt=0, le=1)
-    lmbda: float = param(0.95, "GAE lambda", ge=0, le=1)
-    reward_scale: float = param(0.1, "multiplies rewards before GAE", gt=0)
-    critic_warmup: int = param(3, "first iterations that train only the critic", ge=0)
-    grad_clip: float = param(1.0, "max gradient norm of each network", gt=0)
-    target_kl: float | None = param(
-        None, "stop an iteration's PPO epochs once the anchor's approx KL passes this", gt=0
-    )
-    demo_batch: int = param(32, "demonstration frames per minibatch for the IL term", ge=1)
-    nonfinite_patience: int = param(10, "non-finite updates in a row before the run stops", ge=1)
 
 
 class Learner:

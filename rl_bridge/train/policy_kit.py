@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -29,11 +29,8 @@ from rl_bridge.gaussian import GaussianPolicy, GaussianPPOLoss, behaviour_clonin
 from rl_bridge.loss import BridgePPOLoss
 from rl_bridge.nets import NetConfig
 from rl_bridge.policy import BridgePlanner, PlannerConfig
+from rl_bridge.train.finetune_config import FinetuneConfig, OptimConfig
 from rl_bridge.trajectory import Normalizer
-
-if TYPE_CHECKING:
-    from rl_bridge.train.finetune import FinetuneConfig
-    from rl_bridge.train.learner import OptimConfig
 
 
 @dataclass
