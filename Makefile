@@ -25,6 +25,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
 
 format: setup
 	$(BIN)/ruff check --fix .

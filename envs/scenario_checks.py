@@ -7,12 +7,33 @@ is built (from a file, a replace or code), so no malformed scene reaches an env.
 from __future__ import annotations
 
 from dataclasses import fields
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from envs.geometry import LANE_WIDTH, VEHICLE_LENGTH
 
-if TYPE_CHECKING:
-    from envs.scenario import ScenarioConfig
+
+class _Traffic(Protocol):
+    leads: str
+    oncoming: str
+
+
+class ScenarioFields(Protocol):
+    """What the checks read of a scenario (``ScenarioConfig``, a dataclass, whose every field
+    ``_check_bounds`` walks): named here so this module need not import the one that runs it."""
+
+    role: str
+    route_length: float
+    time_limit: float
+    speed_limit: float
+    ego_speed: tuple[float, float]
+    ego_lateral_offset: float
+    ego_pull_out: tuple[float, float]
+    lead_speed: tuple[float, float]
+    lead_gap: tuple[float, float]
+    lead_stop: bool
+    oncoming_surge: tuple[float, float]
+    traffic: _Traffic
+
 
 COMFORT_DECEL = 4.0  # [m/s^2] braking every start must allow
 STOP_MARGIN = 5.0  # [m]
@@ -70,7 +91,7 @@ def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
         raise ScenarioError(f"field '{name}': {value!r} is not one of {', '.join(allowed)}")
 
 
-def _check_bounds(cfg: ScenarioConfig) -> None:
+def _check_bounds(cfg: ScenarioFields) -> None:
     """Every number is a finite value (or range) within its physical bounds."""
     for key, (low, high) in BOUNDS.items():
         value = cfg
@@ -88,7 +109,7 @@ def _check_bounds(cfg: ScenarioConfig) -> None:
                 raise ScenarioError(f"field '{key}': must be whole numbers, got {list(values)}")
 
 
-def validate(cfg: ScenarioConfig) -> None:
+def validate(cfg: ScenarioFields) -> None:
     """Raise ScenarioError when a scenario is malformed or could be finished without overtaking."""
     for f in fields(cfg):
         if isinstance(getattr(cfg, f.name), tuple):
@@ -102,7 +123,7 @@ def validate(cfg: ScenarioConfig) -> None:
     _check_start(cfg)
 
 
-def _check_traffic(cfg: ScenarioConfig) -> None:
+def _check_traffic(cfg: ScenarioFields) -> None:
     """The driver models and their options fit together."""
     if cfg.traffic.leads == "idm" and cfg.lead_speed[0] <= 0:
         raise ScenarioError(
@@ -117,7 +138,7 @@ def _check_traffic(cfg: ScenarioConfig) -> None:
         raise ScenarioError("field 'oncoming_surge': surging drivers are scripted")
 
 
-def _check_solvable(cfg: ScenarioConfig) -> None:
+def _check_solvable(cfg: ScenarioFields) -> None:
     """Every sampled scene can be solved, and only by overtaking."""
     if cfg.lead_speed[1] > cfg.speed_limit:
         raise ScenarioError(
@@ -140,7 +161,7 @@ def _check_solvable(cfg: ScenarioConfig) -> None:
         )
 
 
-def _check_start(cfg: ScenarioConfig) -> None:
+def _check_start(cfg: ScenarioFields) -> None:
     """The ego starts on the road: in its lane, or pulled out no further than the oncoming lane."""
     if cfg.ego_lateral_offset + cfg.ego_pull_out[1] > LANE_WIDTH:
         raise ScenarioError(
