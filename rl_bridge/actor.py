@@ -119,7 +119,7 @@ class BridgeActor(TensorDictModuleBase):
             log_probs = [logits.log_softmax(-1).gather(-1, anchor.unsqueeze(-1)).squeeze(-1)]
         eta, floor = (cfg.eta, cfg.min_std_sample) if stochastic else (0.0, 0.0)
         noise = None
-        if stochastic and planner.cfg.generator != "bridge":
+        if stochastic and planner.gen.noisy_start:
             shape = (obs.shape[0], planner.plan_dim)
             noise = torch.randn(shape, generator=generator, dtype=obs.dtype, device=obs.device)
         x, x_T = planner.chain_start(anchor, noise)

@@ -10,14 +10,9 @@ Shapes:
 
 The paper's ablations are variants of the same planner (``PlannerConfig``), sharing the encoder,
 the classifier and the training loop: ``plan_space`` (geometric path + speed, or temporal
-waypoints) and ``generator``:
-    bridge     the diffusion bridge from the chosen anchor x_T at t = T (the paper's method);
-    full       plain VP diffusion from x_T ~ N(0, I), no anchor anywhere in the chain;
-    truncated  DiffusionDrive: plain VP diffusion started at t = truncate_t from the chosen anchor
-               noised to that time, trained to regress x_0 from noised anchors (the asymmetry the
-               paper criticises); the denoiser sees the noised anchor only, as in DiffusionDrive.
-Each runs the same n_steps DBIM/DDIM steps (rl_bridge.bridge), so each has exact per-step
-log-probs in the RL actor.
+waypoints) and ``generator`` (bridge, full or truncated diffusion: rl_bridge.generators, one
+class each). Each runs the same n_steps DBIM/DDIM steps (rl_bridge.bridge), so each has exact
+per-step log-probs in the RL actor.
 
 Composition for the RL actor: `encode` once per observation, then `anchor_logits`,
 `chain_start` and one `denoise` per step, all on the same PlanContext.
@@ -34,16 +29,9 @@ from tensordict import TensorDictBase
 from torch import Tensor, nn
 
 from rl_bridge.anchors import N_ANCHORS, nearest_anchor
-from rl_bridge.bridge import (
-    BridgeChain,
-    MarginalSchedule,
-    VPBridgeSchedule,
-    VPDiffusionSchedule,
-    bridge_chain,
-    bridge_sample,
-)
+from rl_bridge.bridge import BridgeChain, MarginalSchedule, bridge_chain, bridge_sample
 from rl_bridge.config import param
-from rl_bridge.errors import ConfigError
+from rl_bridge.generators import GENERATORS
 from rl_bridge.nets import (
     AnchorClassifier,
     Denoiser,
@@ -53,8 +41,6 @@ from rl_bridge.nets import (
     SceneEncoder,
 )
 from rl_bridge.trajectory import PLAN_DIM, PLAN_SPACES, Normalizer, to_geometric
-
-FULL_MAX_ALPHA_T = 0.1  # full diffusion: the marginal at T is N(0, I) up to this signal scale
 
 
 @dataclass
@@ -73,7 +59,7 @@ class PlannerConfig:
         "bridge",
         "bridge (from the anchor, the paper's), full (diffusion from N(0, I), no anchor; needs "
         "beta_d ~ 19.9) or truncated (DiffusionDrive: from the anchor noised to truncate_t)",
-        choices=["bridge", "full", "truncated"],
+        choices=list(GENERATORS),
     )
     n_anchors: int = param(N_ANCHORS, "anchors K from k-means (the paper's best is 60)", ge=1)
     n_steps: int = param(20, "chain steps from the start time to 0 when planning (paper: 20)", ge=1)
@@ -92,23 +78,11 @@ class PlannerConfig:
 
     def schedule(self) -> MarginalSchedule:
         """The process the chain reverses; its T is where the chain starts."""
-        if self.generator == "bridge":
-            return VPBridgeSchedule(beta_d=self.beta_d, beta_min=self.beta_min, T=self.T)
-        start = self.truncate_t if self.generator == "truncated" else self.T
-        return VPDiffusionSchedule(beta_d=self.beta_d, beta_min=self.beta_min, T=start)
+        return GENERATORS[self.generator].schedule(self)
 
     def check(self) -> None:
-        """Refuse a full-diffusion schedule that does not reach N(0, I) at T (its chain's start):
-        the paper's bridge schedule (beta_d 2) keeps alpha_T = 0.58 of the plan."""
-        if self.generator != "full":
-            return
-        alpha_T = self.schedule().alpha(self.T)
-        if alpha_T > FULL_MAX_ALPHA_T:
-            raise ConfigError(
-                f"config key 'planner.beta_d': generator 'full' starts from N(0, I), which needs "
-                f"alpha_T <= {FULL_MAX_ALPHA_T}; beta_d={self.beta_d}, beta_min={self.beta_min}, "
-                f"T={self.T} give {alpha_T:.3f} (beta_d=19.9 gives 0.007)"
-            )
+        """Refuse schedule numbers the generator cannot start from."""
+        GENERATORS[self.generator].check(self)
 
 
 def ranked_anchor(logits: Tensor, rank: int = 1) -> Tensor:
@@ -158,6 +132,7 @@ class BridgePlanner(nn.Module):
                 f"has {normalizer.mean.shape[0]}"
             )
         self.cfg = cfg
+        self.gen = GENERATORS[cfg.generator]  # how the chain starts and is conditioned
         self.schedule = cfg.schedule()
         self.times = self.schedule.time_grid(cfg.n_steps).tolist()
         self.encoder = SceneEncoder(cfg.net)
@@ -182,7 +157,7 @@ class BridgePlanner(nn.Module):
     @property
     def uses_anchors(self) -> bool:
         """Whether an anchor is chosen (full diffusion has none: its classifier goes unused)."""
-        return self.cfg.generator != "full"
+        return self.gen.uses_anchors
 
     def target(self, frames: TensorDictBase) -> Tensor:
         """The expert's plan in this planner's space, raw (B, D), from demonstration frames."""
@@ -226,8 +201,7 @@ class BridgePlanner(nn.Module):
         """What the denoiser sees besides x_t (B, D): the bridge's anchor x_T, zeros otherwise
         (full diffusion has no anchor; DiffusionDrive's decoder sees only the noised anchor).
         It is also the x_T of every step, where plain diffusion's a_t = 0 drops it."""
-        x_T = self.anchors[anchor]
-        return x_T if self.cfg.generator == "bridge" else torch.zeros_like(x_T)
+        return self.gen.condition(self.anchors[anchor])
 
     def chain_start(self, anchor: Tensor, noise: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """(x at the chain's start, condition), each (B, D), for anchor indices (B,).
@@ -237,11 +211,7 @@ class BridgePlanner(nn.Module):
         planner) the start is the mean: the anchor, alpha y, or 0.
         """
         cond = self.condition(anchor)
-        if self.cfg.generator == "bridge":
-            return cond, cond
-        _, alpha, sigma = self.schedule.coefficients(self.schedule.T)
-        mean = alpha * self.anchors[anchor] if self.cfg.generator == "truncated" else cond
-        return (mean if noise is None else mean + sigma * noise), cond
+        return self.gen.start(self.schedule, self.anchors[anchor], cond, noise), cond
 
     def denoise(self, ctx: PlanContext, x_t: Tensor, t: float | Tensor, x_T: Tensor) -> Tensor:
         """x_theta: x_t (B, D), t float or (B,), condition x_T (B, D) -> x0_hat (B, D),
@@ -339,7 +309,7 @@ class BridgePlanner(nn.Module):
             x0.shape[0], generator=generator, dtype=x0.dtype, device=x0.device
         )
         noise = torch.randn(x0.shape, generator=generator, dtype=x0.dtype, device=x0.device)
-        clean = y if self.cfg.generator == "truncated" else x0
+        clean = self.gen.regressed_from(x0, y)
         x_t = bridge_sample(self.schedule, clean, y, t.unsqueeze(-1), noise)
         ctx = self.encode(obs)
         loss_bridge = (self.denoise(ctx, x_t, t, self.condition(target)) - x0).abs().mean()

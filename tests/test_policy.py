@@ -109,3 +109,32 @@ def test_il_loss_trains_denoiser_and_classifier() -> None:
         loss.backward()
         optim.step()
     assert loss.item() < 0.7 * first
+
+
+def test_a_new_generator_is_one_class_and_one_registry_line(monkeypatch):
+    """A toy generator (the bridge started halfway from the anchor to 0) plugs in through
+    ``GENERATORS`` alone: the planner plans and imitates with it, and its start is its own."""
+    from dataclasses import replace
+
+    from rl_bridge.generators import GENERATORS, Generator
+
+    class Halfway(Generator):
+        name = "halfway"
+
+        def start(self, schedule, anchor, cond, noise):
+            return 0.5 * cond
+
+    monkeypatch.setitem(GENERATORS, "halfway", Halfway())
+    bridge = _planner()
+    toy = BridgePlanner(replace(CFG, generator="halfway"), bridge.anchors, bridge.normalizer)
+    toy.load_state_dict(bridge.state_dict())
+    obs = _obs(3)
+    anchor = bridge.select_anchor(bridge.encode(obs))
+    start, cond = toy.chain_start(anchor)
+    assert torch.equal(start, 0.5 * bridge.anchors[anchor]) and torch.equal(
+        cond, bridge.anchors[anchor]
+    )
+    plan = toy.plan(obs)
+    assert plan.shape == (3, PLAN_DIM) and torch.isfinite(plan).all()
+    assert not torch.allclose(plan, bridge.plan(obs))
+    assert torch.isfinite(toy.il_loss(obs, bridge.plan(obs))["loss"])
