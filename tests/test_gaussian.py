@@ -26,6 +26,7 @@ from rl_bridge.gaussian import (
     make_actor,
 )
 from rl_bridge.nets import NetConfig
+from rl_bridge.report import read_scalars
 
 NET = NetConfig(d_model=16, heads=2, time_features=8, critic_hidden=8)
 
@@ -116,6 +117,8 @@ def test_a_gaussian_run_trains_evaluates_and_resumes(pretrained, tmp_path):
     _run("finetune_rl.py", *args, f"out={tmp_path / 'g'}", "--resume")
     last = load_checkpoint(tmp_path / "g" / "checkpoints" / "last.pt")
     assert last.counters == {"iteration": 2, "frames": 64}
+    ppo = {t for t in read_scalars(tmp_path / "g" / "tensorboard") if t.startswith("ppo/")}
+    assert ppo and all(t.endswith("/plan") for t in ppo)  # one decision, named by its kit
     assert isinstance(load_actor(tmp_path / "g" / "checkpoints" / "best.pt"), GaussianPolicy)
     planner = CheckpointPlanner(tmp_path / "g" / "checkpoints" / "best.pt")
     plans = planner.plan_batch(random_obs(3).numpy())

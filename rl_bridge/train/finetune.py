@@ -178,7 +178,7 @@ def _log_iteration(
 ) -> None:
     """The batch's episodes, the update's statistics, and the iteration's (collect, learn) s."""
     log_batch(logger, batch, step, cfg.env.families)
-    log_stats(logger, stats, cfg, step)
+    log_stats(logger, stats, cfg, learner.kit, step)
     _log_timing(logger, cfg, batch.numel(), *seconds, step)
     logger.log_scalar("train/threads", learner.tuner.threads, step)
 

@@ -159,16 +159,15 @@ class Learner:
         return stats
 
 
-def log_stats(logger: TensorboardLogger, stats: dict, cfg: FinetuneConfig, step: int) -> None:
-    """An iteration's figures: per-decision PPO vectors as ppo/<name>/<decision>, losses under
-    losses/, the rest under train/."""
+def log_stats(
+    logger: TensorboardLogger, stats: dict, cfg: FinetuneConfig, kit: PolicyKit, step: int
+) -> None:
+    """An iteration's figures: per-decision PPO vectors as ppo/<name>/<decision> (the kit names
+    its decisions), losses under losses/, the rest under train/."""
     for k, v in stats.items():
         if isinstance(v, torch.Tensor) and v.ndim == 1:
             for j, x in enumerate(v.tolist()):
-                name = "anchor" if j == 0 else f"step_{j:02d}"
-                if cfg.policy == "gaussian":
-                    name = "plan"
-                logger.log_scalar(f"ppo/{k}/{name}", x, step)
+                logger.log_scalar(f"ppo/{k}/{kit.decision(j)}", x, step)
         else:
             group = "losses" if k.startswith("loss") else "train"
             logger.log_scalar(f"{group}/{k}", float(v), step)

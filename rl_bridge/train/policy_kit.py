@@ -47,6 +47,8 @@ class PolicyKit:
     load: Callable[[dict[str, dict]], object]  # ... and back (the critic is the loop's)
     extra: dict[str, Any]
     collect_actor: TensorDictModuleBase  # on the CPU: ``actor`` itself when that is there too
+    # the name of the j-th decision of a plan, whose PPO figures are logged under it
+    decision: Callable[[int], str] = lambda j: "anchor" if j == 0 else f"step_{j:02d}"
     bc_losses: list[float] = field(default_factory=list)
 
     def sync_collect_actor(self) -> None:
@@ -192,6 +194,7 @@ def _gaussian_kit(
         lambda model: policy.load_state_dict(model["gaussian"]),
         {"policy": "gaussian", "net_config": to_dict(net), "gaussian_config": to_dict(g)},
         collect_actor,
+        lambda j: "plan",  # one decision: the whole plan
         bc_losses,
     )
 
