@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/lint-imports
+	$(BIN)/lint-imports --no-cache  # a cache can hide a new package's imports
 
 format: setup
 	$(BIN)/ruff check --fix .

@@ -92,6 +92,11 @@ class BridgeActor(TensorDictModuleBase):
             td.set(key, value.reshape(*lead, *value.shape[1:]) if lead else value[0])
         return td
 
+    @property
+    def anchor_planner(self) -> BridgePlanner | None:
+        """The planner whose anchors a plan starts from; None for full diffusion (none)."""
+        return self.planner if self.planner.uses_anchors else None
+
     def act(
         self,
         obs: Tensor,

@@ -54,6 +54,8 @@ class GaussianConfig:
 class GaussianPolicy(nn.Module):
     """obs (B, N, F) -> (loc (B, D), scale (B, D)) of the pre-tanh Gaussian."""
 
+    anchor_planner = None  # it plans without anchors
+
     def __init__(self, net: NetConfig, cfg: GaussianConfig) -> None:
         super().__init__()
         self.encoder = SceneEncoder(net)

@@ -31,6 +31,7 @@ from torch import Tensor, nn
 from rl_bridge.anchors import N_ANCHORS, nearest_anchor
 from rl_bridge.bridge import BridgeChain, MarginalSchedule, bridge_chain, bridge_sample
 from rl_bridge.config import param
+from rl_bridge.errors import CheckpointError
 from rl_bridge.generators import GENERATORS
 from rl_bridge.nets import (
     AnchorClassifier,
@@ -328,3 +329,16 @@ class BridgePlanner(nn.Module):
         if self.uses_anchors:
             out["anchor_logits"] = logits.detach()
         return out
+
+
+def planner_from_state(cfg: PlannerConfig, state: dict, path: object) -> BridgePlanner:
+    """A checkpoint's planner, rebuilt strictly; a state that does not fit its config names
+    the checkpoint at ``path``."""
+    try:
+        return BridgePlanner.from_state_dict(cfg, state)
+    except (RuntimeError, ValueError, KeyError) as exc:
+        reason = str(exc).splitlines()[0]
+        raise CheckpointError(
+            f"checkpoint {path} does not match its planner config (anchors, plan layout or "
+            f"network sizes): {reason}"
+        ) from None

@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import torch
 
+from rl_bridge.policies.bridge import actor_optimizer
 from rl_bridge.policy import BridgePlanner, PlannerConfig
-from rl_bridge.train.finetune_config import OptimConfig
-from rl_bridge.train.policy_kit import actor_optimizer
 from rl_bridge.train.validation import selection_score
 from rl_bridge.trajectory import Normalizer
 
@@ -25,11 +24,11 @@ def test_held_out_family_never_chooses_the_checkpoint():
 
 def test_classifier_has_its_own_learning_rate():
     planner = BridgePlanner(PlannerConfig(), torch.randn(60, 21), Normalizer.identity())
-    opt = actor_optimizer(planner, OptimConfig(lr_actor=3e-5, lr_classifier=1e-4))
+    opt = actor_optimizer(planner, 3e-5, 1e-4)
     rest, classifier = opt.param_groups
     assert (rest["lr"], classifier["lr"]) == (3e-5, 1e-4)
     assert {id(p) for p in classifier["params"]} == {id(p) for p in planner.classifier.parameters()}
     n_params = len(list(planner.parameters()))
     assert len(rest["params"]) + len(classifier["params"]) == n_params
-    same = actor_optimizer(planner, OptimConfig(lr_actor=3e-5, lr_classifier=None))
+    same = actor_optimizer(planner, 3e-5, None)
     assert [g["lr"] for g in same.param_groups] == [3e-5, 3e-5]

@@ -62,6 +62,37 @@ def test_an_iteration_trains_the_critic_first_then_the_actor(setup):
         assert key in stats
 
 
+def test_a_new_policy_is_one_class_and_one_registry_line(setup, monkeypatch):
+    """A toy policy defined here (the bridge with its anchor classifier held fixed) plugs in
+    through ``POLICIES`` alone: the learner trains it, its checkpoint names it, and loading the
+    checkpoint goes back through it."""
+    from dataclasses import replace
+
+    from rl_bridge.actor import BridgeActor
+    from rl_bridge.policies import POLICIES, actor_from_checkpoint
+    from rl_bridge.policies.bridge import BridgePolicy
+
+    class FrozenClassifier(BridgePolicy):
+        name = "frozen-classifier"
+
+        def build_kit(self, settings, init, device, resume):
+            kit = super().build_kit(settings, init, device, resume)
+            kit.actor.planner.classifier.requires_grad_(False)
+            return kit
+
+    monkeypatch.setitem(POLICIES, FrozenClassifier.name, FrozenClassifier())
+    cfg, batches = setup
+    learner = Learner(replace(cfg, policy=FrozenClassifier.name), torch.device("cpu"))
+    planner = learner.kit.actor.planner
+    classifier, denoiser = _params(planner.classifier), _params(planner.denoiser)
+    for batch in batches:  # the critic's warm-up, then one actor update
+        learner.iteration(batch.clone())
+    assert not _changed(classifier, planner.classifier) and _changed(denoiser, planner.denoiser)
+    ckpt = learner.checkpoint(elapsed_s=1.0)
+    assert ckpt.extra["policy"] == FrozenClassifier.name
+    assert isinstance(actor_from_checkpoint(ckpt, "in memory"), BridgeActor)
+
+
 def test_a_learner_restores_what_it_saved(setup, tmp_path):
     cfg, batches = setup
     learner = Learner(cfg, torch.device("cpu"))

@@ -21,6 +21,7 @@ from rl_bridge.pipeline import (
     stage_configs,
     training_stages,
 )
+from rl_bridge.policies import POLICIES
 from rl_bridge.sweep.runs import Run, Stage
 
 # Keys that only say where a stage reads or writes, or where it runs (the Ray collector backend
@@ -170,7 +171,7 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
         "pretrained": (str(imitation), store / "eval" / f"{k_imitation}-{k_eval}.json"),
         "finetuned": (str(finetuned), store / "eval" / f"{k_ft}-{k_eval}.json"),
     }
-    if ft.policy != "bridge":  # a Gaussian baseline does not start from the imitation planner
+    if not POLICIES[ft.policy].starts_from_imitation:  # a Gaussian baseline
         del evals["pretrained"]
     if variant in cfg.imitation_only:
         stages = [s for s in stages if s.name != "finetune"]

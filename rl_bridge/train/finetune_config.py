@@ -10,6 +10,7 @@ from rl_bridge.actor import ActorConfig
 from rl_bridge.config import param
 from rl_bridge.gaussian import GaussianConfig
 from rl_bridge.loss import PPOLossConfig
+from rl_bridge.policies import POLICIES
 from rl_bridge.train.collection import CollectorConfig, TrainEnvConfig
 from rl_bridge.train.validation import EvalConfig
 
@@ -62,7 +63,7 @@ class FinetuneConfig:
         "bridge",
         "the policy PPO trains: the pretrained bridge planner, or the Gaussian baseline "
         "(init's encoder architecture, new weights; rl_bridge/gaussian.py)",
-        choices=["bridge", "gaussian"],
+        choices=list(POLICIES),
     )
     actor: ActorConfig = field(default_factory=ActorConfig)
     gaussian: GaussianConfig = field(default_factory=GaussianConfig)

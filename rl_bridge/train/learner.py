@@ -20,13 +20,31 @@ from rl_bridge import keys
 from rl_bridge.checkpoint import Checkpoint, capture_rng, load_checkpoint, restore_rng
 from rl_bridge.config import to_dict
 from rl_bridge.errors import CheckpointError
+from rl_bridge.policies import POLICIES, Init, KitSettings, PolicyKit
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard
 from rl_bridge.train.finetune_config import FinetuneConfig
-from rl_bridge.train.policy_kit import PolicyKit, build_policy
 from rl_bridge.train.threads import ThreadTuner
 
 CHECKPOINT_KIND = "finetune"
+
+
+def build_policy(cfg: FinetuneConfig, device: torch.device, resume: bool = False) -> PolicyKit:
+    """The kit of ``cfg.policy`` on ``device``, from the few settings a policy reads; the init
+    checkpoint gives the bridge its weights and the Gaussian its encoder's architecture (and,
+    for both, the default demonstrations)."""
+    settings = KitSettings(
+        cfg.init,
+        cfg.data,
+        cfg.seed,
+        cfg.actor,
+        cfg.loss,
+        cfg.gaussian,
+        cfg.optim.lr_actor,
+        cfg.optim.lr_classifier,
+        cfg.optim.demo_batch,
+    )
+    return POLICIES[cfg.policy].build_kit(settings, Init.load(cfg.init), device, resume)
 
 
 class Learner:
