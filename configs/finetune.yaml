@@ -3,7 +3,7 @@
 # and the learner on both cores while the collector workers wait. The mixture trains the two
 # behaviours no demonstration shows (oncoming, abort: 0.4 each) beside the demo families, the
 # anchor is sampled at temperature 2 and the actor learns at 1e-4: chosen on validation seeds
-# (docs/results.md, "How the fine-tuning recipe was chosen"): at temperature 1 and 3e-5 a well-fitted
+# (docs/training.md, "How the fine-tuning recipe was chosen"): at temperature 1 and 3e-5 a well-fitted
 # imitation planner never found the abort in 51,000 plans.
 init: runs/pretrain/checkpoints/best.pt
 out: runs/finetune
