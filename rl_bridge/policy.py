@@ -28,6 +28,7 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import Tensor, nn
 
+from envs.observation import N_FEATURES, N_TOKENS
 from rl_bridge.anchors import N_ANCHORS, nearest_anchor
 from rl_bridge.bridge import BridgeChain, MarginalSchedule, bridge_chain, bridge_sample
 from rl_bridge.config import param
@@ -331,9 +332,20 @@ class BridgePlanner(nn.Module):
         return out
 
 
+def check_observation_layout(net: NetConfig, path: object) -> None:
+    """A checkpoint's network reads the observation these envs give (an older one may not)."""
+    reads, given = (net.n_tokens, net.n_features), (N_TOKENS, N_FEATURES)
+    if reads != given:
+        raise CheckpointError(
+            f"checkpoint {path} reads observations of shape {reads}, these envs give {given} "
+            "(each vehicle's acceleration joined them, docs/scenarios.md); train it again"
+        )
+
+
 def planner_from_state(cfg: PlannerConfig, state: dict, path: object) -> BridgePlanner:
-    """A checkpoint's planner, rebuilt strictly; a state that does not fit its config names
-    the checkpoint at ``path``."""
+    """A checkpoint's planner, rebuilt strictly; an observation layout or a state that does not
+    fit its config names the checkpoint at ``path``."""
+    check_observation_layout(cfg.net, path)
     try:
         return BridgePlanner.from_state_dict(cfg, state)
     except (RuntimeError, ValueError, KeyError) as exc:

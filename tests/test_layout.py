@@ -1,6 +1,7 @@
 """The house rules that keep the code readable, checked on every source file: functions of at
-most 60 lines, modules of at most 400, and the two layering rules of DESIGN.md (``envs`` never
-imports ``rl_bridge``; ``rl_bridge/bridge`` is pure maths, torch and the standard library only)."""
+most 60 lines, modules of at most 400, and ``rl_bridge/bridge`` as pure maths (torch and the
+standard library only). The layers, ``envs`` never importing ``rl_bridge`` and the absence of
+import circles are import-linter's contracts (pyproject.toml, ``make lint``)."""
 
 from __future__ import annotations
 
@@ -21,13 +22,13 @@ def _tree(path: Path) -> ast.Module:
 
 
 def _imported(tree: ast.Module) -> set[str]:
-    """Top-level package names a module imports (relative imports: none in this house)."""
+    """Every module a module imports, by its full name (relative imports: none in this house)."""
     names = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            names |= {alias.name.split(".")[0] for alias in node.names}
+            names |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module:
-            names.add(node.module.split(".")[0])
+            names.add(node.module)
     return names
 
 
@@ -48,23 +49,17 @@ def test_functions_and_modules_stay_short(path: Path):
     assert not long, f"functions over {MAX_FUNCTION_LINES} lines: {', '.join(long)}"
 
 
-def test_envs_never_import_rl_bridge():
-    offenders = [
-        str(p.relative_to(ROOT))
-        for p in SOURCES
-        if p.is_relative_to(ROOT / "envs") and "rl_bridge" in _imported(_tree(p))
-    ]
-    assert not offenders
-
-
 def test_the_bridge_is_pure_maths():
-    allowed = {"torch", "rl_bridge", "__future__", *sys.stdlib_module_names}
+    def allowed(name: str) -> bool:
+        top = name.split(".")[0]
+        return (
+            top in ("torch", "__future__")
+            or top in sys.stdlib_module_names
+            or (name == "rl_bridge.bridge" or name.startswith("rl_bridge.bridge."))
+        )
+
     for path in (ROOT / "rl_bridge" / "bridge").rglob("*.py"):
-        tree = _tree(path)
-        assert _imported(tree) <= allowed, f"{path.name}: {_imported(tree) - allowed}"
-        inner = {
-            node.module
-            for node in ast.walk(tree)
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("rl_")
-        }
-        assert all(m.startswith("rl_bridge.bridge") for m in inner), f"{path.name}: {inner}"
+        imported = _imported(_tree(path))
+        assert all(map(allowed, imported)), (
+            f"{path.name}: {sorted(n for n in imported if not allowed(n))}"
+        )

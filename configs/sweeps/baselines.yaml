@@ -4,12 +4,12 @@
 # variants x 3 seeds, every run evaluated on 200 episodes per family. Each seed's demonstrations
 # and imitation planner are shared by the four bridge variants; the Gaussian ones use the same
 # demonstrations (BC, IL term) but not the planner.
-# The README's tables are this sweep on the previous defaults (clear and parked, lr 3e-4, 4
-# families evaluated): about 4 h of wall time here, timed alone (3 x (2 + 11.5) min of imitation,
-# 9 x 15-16.5 min of bridge and 6 x 7-8 min of Gaussian fine-tuning, 24 evaluations of 0.3-2 min).
-# On the defaults now, expect more (pretraining 12 min, 5 families evaluated, and bridge-il0.3's
-# 3 fine-tunings of about 13 min; not yet run). Run it in the background; re-run the same
-# command to resume.
+# docs/history.md's baselines tables are this sweep on the first benchmark's defaults (clear and
+# parked, lr 3e-4, 4 families evaluated): about 4 h of wall time here, timed alone (3 x (2 + 11.5)
+# min of imitation, 9 x 15-16.5 min of bridge and 6 x 7-8 min of Gaussian fine-tuning, 24
+# evaluations of 0.3-2 min). Not yet run on the current benchmark (issue 37), whose abort and
+# abort-hard its eval.families below do not list yet; a default bridge fine-tuning (64,000
+# plans) took 8 min 53 s alone. Run it in the background; re-run the same command to resume.
 out: runs/sweeps/baselines
 pipeline: null  # the defaults
 variants:

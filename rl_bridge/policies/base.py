@@ -20,7 +20,6 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.objectives import LossModule
 
-from envs.observation import N_FEATURES, N_TOKENS
 from rl_bridge import keys
 from rl_bridge.actor import ActorConfig, ValueNet
 from rl_bridge.checkpoint import Checkpoint, load_checkpoint
@@ -30,14 +29,13 @@ from rl_bridge.errors import CheckpointError, ConfigError
 from rl_bridge.gaussian import GaussianConfig
 from rl_bridge.loss import PPOLossConfig
 from rl_bridge.nets import NetConfig
-from rl_bridge.policy import PlannerConfig
+from rl_bridge.policy import PlannerConfig, check_observation_layout
 
 
 @dataclass(frozen=True)
 class KitSettings:
     """What a policy reads of a fine-tuning run's config."""
 
-    init: str  # the pretrained checkpoint
     data: str | None  # demonstrations for the IL term (None: init's dataset)
     seed: int
     actor: ActorConfig
@@ -50,8 +48,9 @@ class KitSettings:
 
 @dataclass(frozen=True)
 class Init:
-    """The pretrained checkpoint a kit starts from: its planner config, weights and dataset."""
+    """The pretrained checkpoint a kit starts from: path, planner config, weights and dataset."""
 
+    path: str
     planner_cfg: PlannerConfig
     state: dict[str, torch.Tensor]
     data: str | None
@@ -64,7 +63,7 @@ class Init:
         except KeyError:
             raise CheckpointError(f"checkpoint {path} has no planner config") from None
         check_observation_layout(planner_cfg.net, path)
-        return cls(planner_cfg, ckpt.model, ckpt.config.get("data"))
+        return cls(path, planner_cfg, ckpt.model, ckpt.config.get("data"))
 
 
 @dataclass
@@ -107,16 +106,6 @@ class Policy(ABC):
     @abstractmethod
     def load(self, ckpt: Checkpoint, path: Path | str) -> nn.Module:
         """A fine-tuning checkpoint's actor, which plans with ``act(obs, stochastic)``."""
-
-
-def check_observation_layout(net: NetConfig, path: Path | str) -> None:
-    """A checkpoint's network reads the observation these envs give (an older one may not)."""
-    reads, given = (net.n_tokens, net.n_features), (N_TOKENS, N_FEATURES)
-    if reads != given:
-        raise CheckpointError(
-            f"checkpoint {path} reads observations of shape {reads}, these envs give {given} "
-            "(each vehicle's acceleration joined them, docs/scenarios.md); train it again"
-        )
 
 
 class DemoSampler:

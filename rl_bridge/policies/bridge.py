@@ -17,7 +17,6 @@ from rl_bridge.policies.base import (
     KitSettings,
     Policy,
     PolicyKit,
-    check_observation_layout,
     critic,
     demos,
 )
@@ -46,7 +45,7 @@ class BridgePolicy(Policy):
     def build_kit(
         self, settings: KitSettings, init: Init, device: torch.device, resume: bool
     ) -> PolicyKit:
-        planner = planner_from_state(init.planner_cfg, init.state, settings.init)
+        planner = planner_from_state(init.planner_cfg, init.state, init.path)
         cpu_planner = copy.deepcopy(planner) if device.type != "cpu" else None
         planner.to(device)
         actor = BridgeActor(planner, settings.actor).to(device)  # a frozen copy if not all tuned
@@ -82,11 +81,9 @@ class BridgePolicy(Policy):
         fine-tuned one with the frozen copy of its first steps."""
         if ckpt.kind == "pretrain":
             planner_cfg = from_dict(PlannerConfig, ckpt.config["planner"])
-            check_observation_layout(planner_cfg.net, path)
             planner = planner_from_state(planner_cfg, ckpt.model, path)
             return BridgeActor(planner, ActorConfig(finetune_steps=None))
         planner_cfg = from_dict(PlannerConfig, ckpt.extra["planner_config"])
-        check_observation_layout(planner_cfg.net, path)
         actor_cfg = from_dict(ActorConfig, ckpt.config["actor"])
         planner = planner_from_state(planner_cfg, ckpt.model["planner"], path)
         reference = None

@@ -24,10 +24,10 @@ from rl_bridge.policies.base import (
     KitSettings,
     Policy,
     PolicyKit,
-    check_observation_layout,
     critic,
     demos,
 )
+from rl_bridge.policy import check_observation_layout
 from rl_bridge.trajectory import Normalizer
 
 

@@ -34,7 +34,6 @@ def build_policy(cfg: FinetuneConfig, device: torch.device, resume: bool = False
     checkpoint gives the bridge its weights and the Gaussian its encoder's architecture (and,
     for both, the default demonstrations)."""
     settings = KitSettings(
-        cfg.init,
         cfg.data,
         cfg.seed,
         cfg.actor,

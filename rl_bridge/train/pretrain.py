@@ -34,7 +34,6 @@ from rl_bridge.checkpoint import (
 from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset, minibatches
 from rl_bridge.errors import CheckpointError, ConfigError
-from rl_bridge.policies.base import check_observation_layout
 from rl_bridge.policy import BridgePlanner, PlannerConfig, demo_target, planner_from_state
 from rl_bridge.train.augment import swap_ego_motion
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
@@ -115,7 +114,6 @@ def _warm_start(cfg: PretrainConfig) -> BridgePlanner:
             f"config key 'planner' differs from the planner of init={cfg.init}; a warm start "
             "keeps the checkpoint's planner config (anchors, plan layout, network sizes)"
         )
-    check_observation_layout(cfg.planner.net, cfg.init)
     return planner_from_state(cfg.planner, ckpt.model, cfg.init)
 
 
