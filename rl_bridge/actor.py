@@ -37,7 +37,7 @@ from rl_bridge.bridge import bridge_step, transition_log_prob
 from rl_bridge.config import param
 from rl_bridge.errors import ConfigError
 from rl_bridge.nets import Critic, NetConfig
-from rl_bridge.policy import BridgePlanner, ranked_anchor
+from rl_bridge.policy import BridgePlanner
 
 
 @dataclass
@@ -95,7 +95,7 @@ class BridgeActor(TensorDictModuleBase):
     @property
     def anchor_planner(self) -> BridgePlanner | None:
         """The planner whose anchors a plan starts from; None for full diffusion (none)."""
-        return self.planner if self.planner.uses_anchors else None
+        return self.planner if self.planner.gen.anchor.decisions else None
 
     def act(
         self,
@@ -111,22 +111,13 @@ class BridgeActor(TensorDictModuleBase):
         planner, cfg = self.planner, self.cfg
         ctx = planner.encode(obs)
         ref_ctx = self.reference.encode(obs) if self.reference is not None else None
-        if not planner.uses_anchors:
-            anchor = planner.select_anchor(ctx, anchor_rank)
-            log_probs = [obs.new_zeros(obs.shape[0])]
-        else:
-            logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
-            if stochastic:
-                probs = logits.softmax(-1)
-                anchor = torch.multinomial(probs, 1, generator=generator).squeeze(-1)
-            else:  # the temperature keeps the logits' order
-                anchor = ranked_anchor(logits, anchor_rank)
-            log_probs = [logits.log_softmax(-1).gather(-1, anchor.unsqueeze(-1)).squeeze(-1)]
+        anchor, anchor_lp = planner.gen.anchor.choose(
+            planner, ctx, cfg.anchor_temperature, stochastic, anchor_rank, generator
+        )
+        log_probs = [anchor_lp]
         eta, floor = (cfg.eta, cfg.min_std_sample) if stochastic else (0.0, 0.0)
-        noise = None
-        if stochastic and planner.gen.noisy_start:
-            shape = (obs.shape[0], planner.plan_dim)
-            noise = torch.randn(shape, generator=generator, dtype=obs.dtype, device=obs.device)
+        shape = (obs.shape[0], planner.plan_dim)
+        noise = planner.gen.start_noise(shape, obs, generator) if stochastic else None
         x, x_T = planner.chain_start(anchor, noise)
         states = []
         for i, (t, s) in enumerate(zip(planner.times[:-1], planner.times[1:], strict=True)):
@@ -160,13 +151,9 @@ class BridgeActor(TensorDictModuleBase):
         planner, cfg = self.planner, self.cfg
         b, k = chain.shape[0], chain.shape[1] - 1
         ctx = planner.encode(obs)
-        if planner.uses_anchors:
-            logits = planner.anchor_logits(ctx) / cfg.anchor_temperature
-            log_softmax = logits.log_softmax(-1)
-            entropy = -(log_softmax.exp() * log_softmax).sum(-1)
-            anchor_lp = log_softmax.gather(-1, anchor.unsqueeze(-1))
-        else:
-            entropy, anchor_lp = chain.new_zeros(b), chain.new_zeros(b, 1)
+        anchor_lp, entropy = planner.gen.anchor.log_prob(
+            planner, ctx, anchor, cfg.anchor_temperature
+        )
         x_T = planner.condition(anchor).repeat_interleave(k, 0)
         x_t = chain[:, :-1].reshape(b * k, -1)
         x_s = chain[:, 1:].reshape(b * k, -1)

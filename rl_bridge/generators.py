@@ -7,15 +7,17 @@ reverses, where the chain starts, what the denoiser is conditioned on, and what 
                noised to that time, trained to regress x_0 from noised anchors (the asymmetry the
                paper criticises); the denoiser sees the noised anchor only, as in DiffusionDrive.
 
-A new generator is one class here and one line in ``GENERATORS``; the planner, the RL actor and
-the losses only call these methods.
+Each also owns the anchor decision: whether a classifier picks an anchor, how a plan draws or
+ranks it, its log-probability and its imitation term. A new generator is one class here and one
+line in ``GENERATORS``; the planner, the RL actor and the losses only call these methods.
 """
 
 from __future__ import annotations
 
-from typing import ClassVar, Protocol
+from typing import Any, ClassVar, Protocol
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from rl_bridge.bridge import MarginalSchedule, VPBridgeSchedule, VPDiffusionSchedule
@@ -33,12 +35,109 @@ class ScheduleFields(Protocol):
     truncate_t: float
 
 
+class AnchorSource(Protocol):
+    """What the anchor decision reads of a planner."""
+
+    anchors: Tensor  # (K, D)
+
+    def anchor_logits(self, ctx: Any) -> Tensor:
+        """-> (B, K) classifier logits for an encoded scene."""
+        ...
+
+
+def ranked_anchor(logits: Tensor, rank: int = 1) -> Tensor:
+    """(B,) index of the rank-th largest of logits (B, K): rank 1 is the argmax."""
+    return logits.argmax(-1) if rank == 1 else logits.topk(rank, dim=-1).indices[:, -1]
+
+
+class ClassifierAnchor:
+    """The anchor as a decision: the classifier's softmax over the planner's anchors."""
+
+    decisions: ClassVar[int] = 1  # how many log-prob columns before the chain's are decisions
+
+    def choose(
+        self,
+        source: AnchorSource,
+        ctx: Any,
+        temperature: float = 1.0,
+        stochastic: bool = False,
+        rank: int = 1,
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, Tensor]:
+        """(anchor index (B,), its log-probability (B,)) under softmax(logits / temperature):
+        drawn when stochastic, else the rank-th most likely (the temperature keeps the order)."""
+        logits = source.anchor_logits(ctx) / temperature
+        if stochastic:
+            anchor = torch.multinomial(logits.softmax(-1), 1, generator=generator).squeeze(-1)
+        else:
+            anchor = ranked_anchor(logits, rank)
+        return anchor, logits.log_softmax(-1).gather(-1, anchor.unsqueeze(-1)).squeeze(-1)
+
+    def log_prob(
+        self, source: AnchorSource, ctx: Any, anchor: Tensor, temperature: float
+    ) -> tuple[Tensor, Tensor]:
+        """(log-probabilities (B, 1) of stored anchors (B,), the anchor distribution's
+        entropy (B,))."""
+        log_softmax = (source.anchor_logits(ctx) / temperature).log_softmax(-1)
+        entropy = -(log_softmax.exp() * log_softmax).sum(-1)
+        return log_softmax.gather(-1, anchor.unsqueeze(-1)), entropy
+
+    def top(self, source: AnchorSource, ctx: Any, k: int) -> Tensor:
+        """(B, k) indices of the k most likely anchors, best first."""
+        return source.anchor_logits(ctx).topk(k, dim=-1).indices
+
+    def imitation_terms(self, source: AnchorSource, ctx: Any, target: Tensor) -> dict[str, Tensor]:
+        """Imitation's classifier terms for the expert's nearest anchors target (B,):
+        loss_cls, cls_accuracy and the (B, K) anchor_logits (detached)."""
+        logits = source.anchor_logits(ctx)
+        return {
+            "loss_cls": F.cross_entropy(logits, target),
+            "cls_accuracy": (logits.argmax(-1) == target).float().mean().detach(),
+            "anchor_logits": logits.detach(),
+        }
+
+
+class NoAnchor(ClassifierAnchor):
+    """No anchor decision (full diffusion): its log-prob column is a constant 0 that no loss
+    term reads, and the classifier goes unused."""
+
+    decisions = 0
+
+    def choose(
+        self,
+        source: AnchorSource,
+        ctx: Any,
+        temperature: float = 1.0,
+        stochastic: bool = False,
+        rank: int = 1,
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, Tensor]:
+        """Index 0 for every scene, log-probability 0: there is no decision to rank or draw."""
+        if rank != 1:
+            raise ValueError("a full-diffusion planner has no anchors to rank")
+        zeros = torch.zeros(ctx.scene.tokens.shape[0], device=source.anchors.device)
+        return zeros.long(), zeros
+
+    def log_prob(
+        self, source: AnchorSource, ctx: Any, anchor: Tensor, temperature: float
+    ) -> tuple[Tensor, Tensor]:
+        zeros = torch.zeros(anchor.shape[0], device=anchor.device)
+        return zeros.unsqueeze(-1), zeros
+
+    def top(self, source: AnchorSource, ctx: Any, k: int) -> Tensor:
+        raise ValueError("a full-diffusion planner has no anchors to choose from")
+
+    def imitation_terms(self, source: AnchorSource, ctx: Any, target: Tensor) -> dict[str, Tensor]:
+        """No classifier: zero terms, and no logits (so no accuracy rather than a 0)."""
+        zero = torch.zeros((), device=target.device)
+        return {"loss_cls": zero, "cls_accuracy": zero}
+
+
 class Generator:
     """The bridge (the default); the diffusion generators override what differs."""
 
     name: ClassVar[str] = "bridge"
-    uses_anchors: ClassVar[bool] = True  # whether a classifier chooses an anchor
-    noisy_start: ClassVar[bool] = False  # whether a stochastic chain draws its start
+    anchor: ClassVar[ClassifierAnchor] = ClassifierAnchor()  # how a plan picks its anchor
 
     def schedule(self, cfg: ScheduleFields) -> MarginalSchedule:
         """The process the chain reverses; its T is where the chain starts."""
@@ -62,11 +161,16 @@ class Generator:
         """The clean end of the marginal imitation noises: the expert's plan x_0."""
         return x0
 
+    def start_noise(
+        self, shape: tuple[int, int], like: Tensor, generator: torch.Generator | None
+    ) -> Tensor | None:
+        """The noise a stochastic chain's start draws, (B, D); the bridge starts at its anchor."""
+        return None
+
 
 class FullDiffusion(Generator):
     name = "full"
-    uses_anchors = False
-    noisy_start = True
+    anchor = NoAnchor()
 
     def schedule(self, cfg: ScheduleFields) -> MarginalSchedule:
         return VPDiffusionSchedule(beta_d=cfg.beta_d, beta_min=cfg.beta_min, T=cfg.T)
@@ -92,10 +196,17 @@ class FullDiffusion(Generator):
         _, _, sigma = schedule.coefficients(schedule.T)
         return cond if noise is None else cond + sigma * noise
 
+    def start_noise(
+        self, shape: tuple[int, int], like: Tensor, generator: torch.Generator | None
+    ) -> Tensor | None:
+        return torch.randn(shape, generator=generator, dtype=like.dtype, device=like.device)
+
 
 class TruncatedDiffusion(FullDiffusion):
+    """Full diffusion's process, with the bridge's anchor decision."""
+
     name = "truncated"
-    uses_anchors = True
+    anchor = ClassifierAnchor()
 
     def schedule(self, cfg: ScheduleFields) -> MarginalSchedule:
         return VPDiffusionSchedule(beta_d=cfg.beta_d, beta_min=cfg.beta_min, T=cfg.truncate_t)

@@ -75,12 +75,11 @@ class BridgePPOLoss(LossModule):
         loss_chain, clip_c, kl_c = clipped_objective(
             log_prob[:, 1:], old_log_prob[:, 1:], advantage, self.clip[1:]
         )
-        if self.actor.planner.uses_anchors:
-            loss_anchor, clip_a, kl_a = clipped_objective(
-                log_prob[:, :1], old_log_prob[:, :1], advantage, self.clip[:1]
-            )
-        else:  # full diffusion: no anchor decision, its log-prob column is a constant 0
-            loss_anchor, clip_a, kl_a = loss_chain.new_zeros(()), clip_c[:0], kl_c[:0]
+        # Full diffusion makes no anchor decision: its constant-0 column is left out (n = 0).
+        n = self.actor.planner.gen.anchor.decisions
+        loss_anchor, clip_a, kl_a = clipped_objective(
+            log_prob[:, :n], old_log_prob[:, :n], advantage, self.clip[:n]
+        )
         loss_objective = loss_anchor + loss_chain
         clip_fraction, approx_kl = torch.cat([clip_a, clip_c]), torch.cat([kl_a, kl_c])
         value = self.critic(td.select(keys.OBSERVATION).copy()).get(keys.VALUE).reshape(-1)

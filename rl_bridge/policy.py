@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import Tensor, nn
 
@@ -85,11 +84,6 @@ class PlannerConfig:
     def check(self) -> None:
         """Refuse schedule numbers the generator cannot start from."""
         GENERATORS[self.generator].check(self)
-
-
-def ranked_anchor(logits: Tensor, rank: int = 1) -> Tensor:
-    """(B,) index of the rank-th largest of logits (B, K): rank 1 is the argmax."""
-    return logits.argmax(-1) if rank == 1 else logits.topk(rank, dim=-1).indices[:, -1]
 
 
 def demo_target(frames: TensorDictBase, plan_space: str) -> Tensor:
@@ -156,11 +150,6 @@ class BridgePlanner(nn.Module):
     def normalizer(self) -> Normalizer:
         return Normalizer(self.norm_mean, self.norm_std)
 
-    @property
-    def uses_anchors(self) -> bool:
-        """Whether an anchor is chosen (full diffusion has none: its classifier goes unused)."""
-        return self.gen.uses_anchors
-
     def target(self, frames: TensorDictBase) -> Tensor:
         """The expert's plan in this planner's space, raw (B, D), from demonstration frames."""
         return demo_target(frames, self.cfg.plan_space)
@@ -191,13 +180,7 @@ class BridgePlanner(nn.Module):
     def select_anchor(self, ctx: PlanContext, rank: int = 1) -> Tensor:
         """(B,) index of the classifier's rank-th most likely anchor (1: argmax, the planner's
         own choice; 2, 3, 4: the paper's sub-optimal-anchor study); 0s without anchors."""
-        if not self.uses_anchors:
-            if rank != 1:
-                raise ValueError("a full-diffusion planner has no anchors to rank")
-            return torch.zeros(
-                ctx.scene.tokens.shape[0], dtype=torch.long, device=self.anchors.device
-            )
-        return ranked_anchor(self.anchor_logits(ctx), rank)
+        return self.gen.anchor.choose(self, ctx, rank=rank)[0]
 
     def condition(self, anchor: Tensor) -> Tensor:
         """What the denoiser sees besides x_t (B, D): the bridge's anchor x_T, zeros otherwise
@@ -269,11 +252,9 @@ class BridgePlanner(nn.Module):
         obs (..., N, F) -> (raw geometric plans (..., k, 21), anchor indices (..., k)), best
         anchor first.
         """
-        if not self.uses_anchors:
-            raise ValueError("a full-diffusion planner has no anchors to choose from")
         flat = obs.reshape(-1, *obs.shape[-2:])
         ctx = self.encode(flat)
-        idx = self.anchor_logits(ctx).topk(k, dim=-1).indices  # (B, k)
+        idx = self.gen.anchor.top(self, ctx, k)  # (B, k)
         x, cond = self.chain_start(idx.flatten())
         chain = self.run_bridge(ctx.repeat_interleave(k), x, cond, eta, generator=generator)
         plans = self.to_plan(chain.samples[:, -1]).reshape(*obs.shape[:-2], k, PLAN_DIM)
@@ -315,21 +296,9 @@ class BridgePlanner(nn.Module):
         x_t = bridge_sample(self.schedule, clean, y, t.unsqueeze(-1), noise)
         ctx = self.encode(obs)
         loss_bridge = (self.denoise(ctx, x_t, t, self.condition(target)) - x0).abs().mean()
-        if self.uses_anchors:
-            logits = self.anchor_logits(ctx)
-            loss_cls = F.cross_entropy(logits, target)
-            accuracy = (logits.argmax(-1) == target).float().mean().detach()
-        else:
-            loss_cls = accuracy = x0.new_zeros(())
-        out = {
-            "loss": self.cfg.w_bridge * loss_bridge + self.cfg.w_cls * loss_cls,
-            "loss_bridge": loss_bridge,
-            "loss_cls": loss_cls,
-            "cls_accuracy": accuracy,
-        }
-        if self.uses_anchors:
-            out["anchor_logits"] = logits.detach()
-        return out
+        terms = self.gen.anchor.imitation_terms(self, ctx, target)
+        loss = self.cfg.w_bridge * loss_bridge + self.cfg.w_cls * terms["loss_cls"]
+        return {"loss": loss, "loss_bridge": loss_bridge, **terms}
 
 
 def check_observation_layout(net: NetConfig, path: object) -> None:

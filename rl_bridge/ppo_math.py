@@ -20,15 +20,17 @@ def clipped_objective(
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Clipped surrogate loss (scalar, to minimise), clip fraction (J,) and approx KL (J,).
 
-    The loss averages the J decisions, so the anchor and every transition weigh the same. The KL
-    estimate is E[(r - 1) - log r] (Schulman's k3: non-negative, unbiased).
+    The loss averages the J decisions, so the anchor and every transition weigh the same; no
+    decisions (J = 0) cost 0. The KL estimate is E[(r - 1) - log r] (Schulman's k3: non-negative,
+    unbiased).
     """
     log_ratio = log_prob - old_log_prob
     ratio = log_ratio.exp()
     adv = advantage.unsqueeze(-1)
     unclipped = ratio * adv
     clipped = ratio.clamp(1.0 - clip, 1.0 + clip) * adv
-    loss = -torch.minimum(unclipped, clipped).mean()
+    surrogate = torch.minimum(unclipped, clipped)
+    loss = -surrogate.sum() / max(surrogate.numel(), 1)
     with torch.no_grad():
         clip_fraction = ((ratio - 1.0).abs() > clip).float().mean(0)
         approx_kl = ((ratio - 1.0) - log_ratio).mean(0)

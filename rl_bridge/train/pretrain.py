@@ -137,7 +137,7 @@ def validate(
         targets = planner.target(part)
         losses = planner.il_loss(obs, targets, generator=gen)
         stats = {k: losses[k] * len(part) for k in ("loss", "loss_bridge", "loss_cls")}
-        if planner.uses_anchors:
+        if "anchor_logits" in losses:  # a classifier to score (full diffusion has none)
             target = nearest_anchor(planner.normalize(targets), planner.anchors)
             top3 = losses["anchor_logits"].topk(min(3, planner.cfg.n_anchors), dim=-1).indices
             stats["top1"] = (top3[:, 0] == target).float().sum()
