@@ -215,6 +215,33 @@ def test_an_option_at_its_value_from_before_it_existed_keeps_the_stage_key(tmp_p
     assert old.stages[1].key != new.stages[1].key  # another pretraining
 
 
+def test_an_edited_scenario_file_makes_the_stages_that_read_it_new(tmp_path):
+    """Keys hash a family's definition, not its path: a user's family copied to another
+    directory is the same stage, the copy edited is another one for every stage reading it
+    (fine-tuning, the evaluation) and the same for the ones that do not (collection)."""
+    text = (ROOT / "configs" / "scenarios" / "oncoming.yaml").read_text()
+    text = text.replace("name: oncoming", "name: mine")
+    assert "lead_speed: [6.0, 10.0]" in text
+    edits = {"a": text, "b": text, "edited": text.replace("[6.0, 10.0]", "[8.0, 9.0]")}
+    for where, body in edits.items():
+        (tmp_path / where).mkdir()
+        (tmp_path / where / "mine.yaml").write_text(body)
+    cfg = _cfg(tmp_path / "out")
+
+    def planned(where: str):
+        family = str(tmp_path / where / "mine.yaml")
+        over = [f"finetune.env.families=[{family}, clear]", "finetune.env.weights=[0.5, 0.5]"]
+        run_cfg = replace(cfg, overrides=[*cfg.overrides, *over])
+        run = plan_sweep(replace(run_cfg, eval=replace(cfg.eval, families=[family, "clear"])))[0]
+        return [s.key for s in run.stages], run.evals["finetuned"][1].name.split("-")[1]
+
+    base, moved, edited = (planned(where) for where in edits)
+    assert moved == base
+    assert edited[0][:2] == base[0][:2]  # collection and pretraining read demo families only
+    assert edited[0][2] != base[0][2]  # fine-tuning trains on it
+    assert edited[1] != base[1]  # and the evaluation drives it
+
+
 class StageRanError(Exception):
     """A stage was run where none should have been."""
 

@@ -1,12 +1,12 @@
 """The plan of a sweep: its config, each run's pipeline config, and the stage keys (a hash of
-a stage's config, paths and runtime options left out, and of the stages upstream) that decide
-which stages runs share."""
+a stage's config, paths and runtime options left out, of the definitions of the scenario
+families it names, and of the stages upstream) that decide which stages runs share."""
 
 from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -105,11 +105,22 @@ def _drop(content: dict, key: str, only_if: Any = None) -> None:
         content.pop(leaf, None)
 
 
+def _with_definitions(content: Any) -> Any:
+    """Each ``families`` list of names or paths -> the families' definitions, so an edited
+    scenario YAML (or a changed built-in one) makes the stages that read it new stages."""
+    if not isinstance(content, dict):
+        return content
+    return {
+        k: [asdict(s) for s in load_families(v, k)] if k == "families" else _with_definitions(v)
+        for k, v in content.items()
+    }
+
+
 def _content(cfg: Any) -> dict:
     content = to_dict(cfg)
     for key, default in ADDED_DEFAULTS.items():
         _drop(content, key, default)
-    return content
+    return _with_definitions(content)
 
 
 def _stage_key(cfg: Any, upstream: str) -> str:
