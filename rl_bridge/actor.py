@@ -37,6 +37,7 @@ from rl_bridge.bridge import bridge_step, transition_log_prob
 from rl_bridge.config import param
 from rl_bridge.errors import ConfigError
 from rl_bridge.nets import Critic, NetConfig
+from rl_bridge.nets.tracing import Traced, traced_call
 from rl_bridge.policy import BridgePlanner
 
 
@@ -56,7 +57,7 @@ class ActorConfig:
     )
 
 
-class BridgeActor(TensorDictModuleBase):
+class BridgeActor(TensorDictModuleBase, Traced):
     """Writes action, anchor, chain and per-decision log-probs; recomputes log-probs in batch."""
 
     def __init__(
@@ -91,6 +92,15 @@ class BridgeActor(TensorDictModuleBase):
         for key, value in out.items():
             td.set(key, value.reshape(*lead, *value.shape[1:]) if lead else value[0])
         return td
+
+    @torch.no_grad()
+    def plan(self, obs: Tensor) -> Tensor:
+        """obs (B, N, F) -> the deterministic plans (B, 21) evaluation drives (classifier
+        argmax, eta = 0), through a trace of ``act`` (rl_bridge.nets.tracing: bit-identical)."""
+        return traced_call(self, "plan", self._deterministic_action, (obs,))
+
+    def _deterministic_action(self, obs: Tensor) -> Tensor:
+        return self.act(obs, stochastic=False)[keys.ACTION]
 
     @property
     def anchor_planner(self) -> BridgePlanner | None:

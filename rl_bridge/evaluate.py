@@ -89,5 +89,5 @@ class CheckpointPlanner:
 
     def _plan(self, obs: torch.Tensor) -> torch.Tensor:
         if self.anchor_rank == 1:
-            return self.actor.act(obs, stochastic=False)["action"]
+            return self.actor.plan(obs)
         return self.actor.act(obs, stochastic=False, anchor_rank=self.anchor_rank)["action"]

@@ -80,15 +80,16 @@ class GaussianPolicy(nn.Module):
         lead = obs.shape[:-2]
         return loc.reshape(*lead, PLAN_DIM), scale.reshape(*lead, PLAN_DIM)
 
-    def median_plan(self, obs: Tensor) -> Tensor:
-        """The deterministic plan (B, D), raw [m, m/s]."""
+    def plan(self, obs: Tensor) -> Tensor:
+        """The deterministic plan (B, D), the distribution's median, raw [m, m/s]: what
+        evaluation drives."""
         loc, _ = self(obs)
         return self.low + (self.high - self.low) * (torch.tanh(loc) + 1) / 2
 
     def act(self, obs: Tensor, stochastic: bool = False) -> dict[str, Tensor]:
         """The evaluation interface of ``rl_bridge.evaluate``: {"action": plans (B, D)}."""
         if not stochastic:
-            return {keys.ACTION: self.median_plan(obs)}
+            return {keys.ACTION: self.plan(obs)}
         loc, scale = self(obs)
         return {keys.ACTION: self.distribution(loc, scale).sample()}
 
@@ -98,7 +99,7 @@ class GaussianPolicy(nn.Module):
     def regression_loss(self, obs: Tensor, expert_plan: Tensor) -> Tensor:
         """Mean absolute error of the median plan in units of ``plan_scale`` (L1, as the
         bridge's denoiser loss)."""
-        return ((self.median_plan(obs) - expert_plan) / self.plan_scale).abs().mean()
+        return ((self.plan(obs) - expert_plan) / self.plan_scale).abs().mean()
 
 
 def make_actor(policy: GaussianPolicy) -> ProbabilisticActor:

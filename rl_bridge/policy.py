@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import torch
 from tensordict import TensorDictBase
-from torch import Tensor, nn
+from torch import Tensor
 
 from envs.observation import N_FEATURES, N_TOKENS
 from rl_bridge.anchors import N_ANCHORS, nearest_anchor
@@ -41,6 +41,7 @@ from rl_bridge.nets import (
     SceneCache,
     SceneEncoder,
 )
+from rl_bridge.nets.tracing import Traced, traced_call
 from rl_bridge.trajectory import PLAN_DIM, PLAN_SPACES, Normalizer, to_geometric
 
 
@@ -105,7 +106,7 @@ class PlanContext(NamedTuple):
         return PlanContext(self.scene.repeat_interleave(k), self.cache.repeat_interleave(k))
 
 
-class BridgePlanner(nn.Module):
+class BridgePlanner(Traced):
     """Encoder, denoiser and anchor classifier, with anchors and normaliser as buffers.
 
     The RL critic is separate (rl_bridge.actor.ValueNet), so it is not part of the planner.
@@ -236,12 +237,28 @@ class BridgePlanner(nn.Module):
         anchor_rank: int = 1,
     ) -> Tensor:
         """obs (..., N, F) -> raw geometric plan (..., 21): classifier argmax (or the
-        anchor_rank-th anchor), then the S-step chain from its mean start."""
+        anchor_rank-th anchor), then the S-step chain from its mean start. The deterministic
+        planner in eval mode runs a trace of itself (rl_bridge.nets.tracing: bit-identical,
+        1.6x faster at batch 1)."""
         flat = obs.reshape(-1, *obs.shape[-2:])
-        ctx = self.encode(flat)
+        if eta == 0.0 and anchor_rank == 1 and not self.training:
+            plan = traced_call(self, "plan", self._plan, (flat,))
+        else:
+            plan = self._plan(flat, eta, generator, anchor_rank)
+        return plan.reshape(*obs.shape[:-2], PLAN_DIM)
+
+    def _plan(
+        self,
+        obs: Tensor,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        anchor_rank: int = 1,
+    ) -> Tensor:
+        """``plan`` of obs (B, N, F) -> (B, 21)."""
+        ctx = self.encode(obs)
         x, cond = self.chain_start(self.select_anchor(ctx, anchor_rank))
         x0 = self.run_bridge(ctx, x, cond, eta, generator=generator).samples[:, -1]
-        return self.to_plan(x0).reshape(*obs.shape[:-2], PLAN_DIM)
+        return self.to_plan(x0)
 
     @torch.no_grad()
     def plan_top_k(

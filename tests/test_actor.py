@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import pytest
 import torch
 from synthetic import random_obs
@@ -79,6 +81,34 @@ def test_deterministic_actor_is_the_pretrained_planner():
         assert torch.equal(td[keys.ACTION], planner.plan(obs))
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             assert torch.equal(actor(td.clone())[keys.ACTION], planner.plan(obs))
+
+
+def test_the_traced_plans_are_the_eager_ones_bit_for_bit():
+    """The planner's and the actor's deterministic plans run traces of themselves: the same
+    numbers as the eager code at any batch, after the tuned weights move away from the frozen
+    reference (in place) and after a weight swap; the traces stay out of pickles."""
+    planner = _planner(n_steps=6).eval()
+    actor = BridgeActor(planner, ActorConfig(finetune_steps=3))
+    obs = random_obs(16)
+
+    def check() -> None:
+        with torch.no_grad():
+            for b in (1, 5, 16):
+                assert torch.equal(planner.plan(obs[:b]), planner._plan(obs[:b]))
+                eager = actor.act(obs[:b], stochastic=False)[keys.ACTION]
+                assert torch.equal(actor.plan(obs[:b]), eager)
+
+    check()
+    with torch.no_grad():
+        for p in planner.parameters():
+            p.mul_(1.1)  # an optimiser step: the tuned steps differ from the frozen ones now
+    check()
+    planner.anchors = planner.anchors + 0.5  # a buffer swapped in: traced again
+    check()
+    assert "_trace_plan" in actor.__dict__ and "_trace_plan" in planner.__dict__
+    clone = pickle.loads(pickle.dumps(actor))
+    assert not any(k.startswith("_trace") for k in clone.__dict__)
+    assert torch.equal(clone.plan(obs), actor.plan(obs))
 
 
 def _loss(actor: BridgeActor, **cfg) -> BridgePPOLoss:

@@ -84,7 +84,7 @@ def test_median_plan_is_the_deterministic_action_and_stays_in_the_box():
     td = TensorDict({keys.OBSERVATION: obs}, [16])
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         plan = make_actor(policy)(td)[keys.ACTION]
-    torch.testing.assert_close(plan, policy.median_plan(obs).detach(), atol=1e-4, rtol=1e-5)
+    torch.testing.assert_close(plan, policy.plan(obs).detach(), atol=1e-4, rtol=1e-5)
     sampled = _explore(policy, obs)[keys.ACTION]
     assert ((sampled >= policy.low) & (sampled <= policy.high)).all()
 

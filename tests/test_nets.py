@@ -126,10 +126,11 @@ def test_the_traced_denoiser_is_the_eager_one_bit_for_bit() -> None:
     denoiser.pos = torch.nn.Parameter(denoiser.pos.detach() + 1.0)  # swapped in, not copied
     traced, eager = both(4)
     assert torch.equal(traced, eager)
-    assert "_trace" in denoiser.__dict__ and "_trace" not in copy.deepcopy(denoiser).__dict__
+    assert "_trace_predict" in denoiser.__dict__
+    assert "_trace_predict" not in copy.deepcopy(denoiser).__dict__
     assert not any("trace" in k for k in denoiser.state_dict())
     clone = pickle.loads(pickle.dumps(denoiser))
-    assert "_trace" not in clone.__dict__
+    assert "_trace_predict" not in clone.__dict__
     denoiser.double()  # another dtype: traced again
     cache = denoiser.cache(encoder.double()(_obs(2).double()))
     x = torch.randn(2, PLAN_DIM, dtype=torch.float64)

@@ -13,7 +13,6 @@ tokens attend to each other, cross-attend to the scene and are FiLM-modulated by
 
 from __future__ import annotations
 
-import warnings
 from typing import NamedTuple
 
 import torch
@@ -23,6 +22,7 @@ from torch import Tensor, nn
 from rl_bridge.nets.config import NetConfig
 from rl_bridge.nets.encoder import Scene
 from rl_bridge.nets.layers import Attention, FiLM, KeysValues, TimeEmbedding, feed_forward
+from rl_bridge.nets.tracing import Traced, traced_call
 from rl_bridge.trajectory import PLAN_DIM
 
 
@@ -64,7 +64,7 @@ class _DenoiserBlock(nn.Module):
         return h + self.ff(self.film(self.norm_ff(h), temb))
 
 
-class Denoiser(nn.Module):
+class Denoiser(Traced):
     """Lean transformer denoiser (DESIGN.md "Performance budget"): d_model 64, one block."""
 
     def __init__(self, cfg: NetConfig, plan_dim: int = PLAN_DIM) -> None:
@@ -96,9 +96,10 @@ class Denoiser(nn.Module):
         else:
             t = x_t.new_full((x_t.shape[0],), t)
         flat = (x_t, t, x_T, cache.bias, *(tensor for kv in cache.kv for tensor in kv))
-        if torch.is_grad_enabled() or (self.training and self.dropout > 0):
-            return self.predict(*flat)
-        return self._traced(flat)(*flat)
+        dropout = self.training and self.dropout > 0
+        if torch.is_grad_enabled() or dropout or torch.jit.is_tracing():  # (a plan's trace
+            return self.predict(*flat)  # records these ops in its own)
+        return traced_call(self, "predict", self.predict, flat)
 
     def predict(self, x_t: Tensor, t: Tensor, x_T: Tensor, bias: Tensor, *kv: Tensor) -> Tensor:
         """``forward`` on tensors only (t (B,), kv the blocks' keys and values in turn): the
@@ -108,50 +109,3 @@ class Denoiser(nn.Module):
         for i, block in enumerate(self.blocks):
             h = block(h, temb, (kv[2 * i], kv[2 * i + 1]), bias)
         return self.head(self.norm(h)).flatten(-2)[:, : self.plan_dim]
-
-    def _traced(self, example: tuple[Tensor, ...]) -> torch.jit.ScriptModule:
-        """``predict`` traced at its first use. The trace holds this module's parameters, so
-        in-place updates (optimiser steps, load_state_dict) reach it; it is traced again when a
-        parameter's storage changes (another dtype or device, weights swapped in by a collector's
-        sync). It stays out of the module's registry (no state_dict entry) and out of pickles."""
-        key = self._parameter_key()
-        cached = self.__dict__.get("_trace")
-        if cached is None or cached[0] != key:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", torch.jit.TracerWarning)
-                # deprecated in torch 2.13 in favour of compile/export, which cannot take the
-                # chain's per-step calls cheaply yet (docs/speed.md); it still works
-                warnings.simplefilter("ignore", DeprecationWarning)
-                traced = torch.jit.trace(_Predict(self), example, check_trace=False)
-            self.__dict__["_trace"] = cached = (key, traced)
-        return cached[1]
-
-    def _parameter_key(self) -> tuple[int, ...]:
-        """Where every parameter's storage is, read from the modules' own slots: what a weight
-        swap changes (a collector's sync or ``.to()`` puts new tensors there; load_state_dict
-        and optimiser steps write in place). A fifth of the cost of walking
-        ``self.parameters()`` (55 us a call here), which a 20-step plan pays at every step."""
-        slots = self.__dict__.get("_slots")
-        if slots is None:
-            slots = [
-                (m, n) for m in self.modules() for n, p in m._parameters.items() if p is not None
-            ]
-            self.__dict__["_slots"] = slots
-        return tuple(m._parameters[n].data_ptr() for m, n in slots)
-
-    def __getstate__(self) -> dict:
-        state = dict(self.__dict__)
-        state.pop("_trace", None)
-        state.pop("_slots", None)
-        return state
-
-
-class _Predict(nn.Module):
-    """Denoiser.predict as a module's forward, which is what torch.jit.trace records."""
-
-    def __init__(self, denoiser: Denoiser) -> None:
-        super().__init__()
-        self.denoiser = denoiser
-
-    def forward(self, *flat: Tensor) -> Tensor:
-        return self.denoiser.predict(*flat)
