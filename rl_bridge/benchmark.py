@@ -261,6 +261,7 @@ def bench_collect(
         td = env.reset()
         policy_s = env_s = 0.0
         with set_exploration_type(ExplorationType.RANDOM):
+            actor(td.clone())  # the actor traces itself at its first call: not a plan's cost
             for _ in range(policy_steps):
                 start = time.perf_counter()
                 td = actor(td)

@@ -84,9 +84,10 @@ def test_deterministic_actor_is_the_pretrained_planner():
 
 
 def test_the_traced_plans_are_the_eager_ones_bit_for_bit():
-    """The planner's and the actor's deterministic plans run traces of themselves: the same
-    numbers as the eager code at any batch, after the tuned weights move away from the frozen
-    reference (in place) and after a weight swap; the traces stay out of pickles."""
+    """The planner's plans and the actor's plans and samples run traces of themselves: the same
+    numbers as the eager code at any batch, and the same draws from the same generator state
+    (the first, tracing call included); after the tuned weights move away from the frozen
+    reference (in place) and after a buffer swap; the traces stay out of pickles."""
     planner = _planner(n_steps=6).eval()
     actor = BridgeActor(planner, ActorConfig(finetune_steps=3))
     obs = random_obs(16)
@@ -97,6 +98,12 @@ def test_the_traced_plans_are_the_eager_ones_bit_for_bit():
                 assert torch.equal(planner.plan(obs[:b]), planner._plan(obs[:b]))
                 eager = actor.act(obs[:b], stochastic=False)[keys.ACTION]
                 assert torch.equal(actor.plan(obs[:b]), eager)
+                for _ in range(2):
+                    torch.manual_seed(b)
+                    eager = actor.act(obs[:b], stochastic=True)
+                    torch.manual_seed(b)
+                    traced = actor.traced_act(obs[:b], stochastic=True)
+                    assert all(torch.equal(traced[k], v) for k, v in eager.items())
 
     check()
     with torch.no_grad():
@@ -105,7 +112,8 @@ def test_the_traced_plans_are_the_eager_ones_bit_for_bit():
     check()
     planner.anchors = planner.anchors + 0.5  # a buffer swapped in: traced again
     check()
-    assert "_trace_plan" in actor.__dict__ and "_trace_plan" in planner.__dict__
+    traces = ("_trace_exploit", "_trace_explore")
+    assert all(k in actor.__dict__ for k in traces) and "_trace_plan" in planner.__dict__
     clone = pickle.loads(pickle.dumps(actor))
     assert not any(k.startswith("_trace") for k in clone.__dict__)
     assert torch.equal(clone.plan(obs), actor.plan(obs))

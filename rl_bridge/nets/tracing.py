@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
+from typing import Any
 
 import torch
 from torch import Tensor, nn
@@ -36,6 +37,10 @@ def storage_key(module: nn.Module) -> tuple[int, ...]:
     return tuple(getattr(m, table)[n].data_ptr() for m, table, n in slots)
 
 
+def _cuda_devices(inputs: tuple[Tensor, ...]) -> list[int]:
+    return sorted({t.device.index or 0 for t in inputs if t.is_cuda})
+
+
 class _Call(nn.Module):
     """A function of a module's tensors as a module's forward, which is what a trace records."""
 
@@ -44,17 +49,19 @@ class _Call(nn.Module):
         self.owner = owner
         self.fn = fn
 
-    def forward(self, *inputs: Tensor) -> Tensor:
+    def forward(self, *inputs: Tensor) -> Any:
         return self.fn(*inputs)
 
 
 def traced_call(
-    owner: nn.Module, name: str, fn: Callable[..., Tensor], inputs: tuple[Tensor, ...]
-) -> Tensor:
-    """``fn(*inputs)``, through a trace of it made at its first call and kept on ``owner`` under
-    ``name``; ``fn`` reads only ``owner``'s tensors and ``inputs``. Shapes may vary between
-    calls (a trace records size reads as ops), Python branches may not: call it only where a
-    branch is settled (no gradient, no dropout, the deterministic procedure)."""
+    owner: nn.Module, name: str, fn: Callable[..., Any], inputs: tuple[Tensor, ...]
+) -> Any:
+    """``fn(*inputs)`` (a tensor or a tuple of them), through a trace of it made at its first
+    call and kept on ``owner`` under ``name``; ``fn`` reads only ``owner``'s tensors and
+    ``inputs``. Shapes may vary between calls (a trace records size reads as ops), Python
+    branches may not: call it only where each branch is settled (no gradient, no dropout, a
+    fixed procedure). Random draws from the default generator are recorded as draws, so a
+    traced sampler draws the same numbers as the eager one from the same generator state."""
     key = storage_key(owner)
     cached = owner.__dict__.get(_PREFIX + name)
     if cached is None or cached[0] != key:
@@ -63,7 +70,9 @@ def traced_call(
             # deprecated in torch 2.13 in favour of compile/export, which cannot take the
             # chain's per-step calls cheaply yet (docs/speed.md); it still works
             warnings.simplefilter("ignore", DeprecationWarning)
-            traced = torch.jit.trace(_Call(owner, fn), inputs, check_trace=False)
+            # tracing runs fn once: its draws are put back, so the first call draws as later ones
+            with torch.random.fork_rng(devices=_cuda_devices(inputs)):
+                traced = torch.jit.trace(_Call(owner, fn), inputs, check_trace=False)
         owner.__dict__[_PREFIX + name] = cached = (key, traced)
     return cached[1](*inputs)
 
