@@ -114,6 +114,9 @@ def test_a_gaussian_run_trains_evaluates_and_resumes(pretrained, tmp_path):
     _run("finetune_rl.py", *args, f"out={tmp_path / 'g'}", "collector.total_frames=32")
     first = load_checkpoint(tmp_path / "g" / "checkpoints" / "last.pt")
     assert first.counters["frames"] == 32 and "gaussian" in first.model
+    bc = load_checkpoint(tmp_path / "g" / "checkpoints" / "bc.pt")  # the cloned start, kept
+    assert bc.counters["frames"] == 0
+    assert isinstance(load_actor(tmp_path / "g" / "checkpoints" / "bc.pt"), GaussianPolicy)
     _run("finetune_rl.py", *args, f"out={tmp_path / 'g'}", "--resume")
     last = load_checkpoint(tmp_path / "g" / "checkpoints" / "last.pt")
     assert last.counters == {"iteration": 2, "frames": 64}

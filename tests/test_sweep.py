@@ -242,6 +242,21 @@ def test_an_edited_scenario_file_makes_the_stages_that_read_it_new(tmp_path):
     assert edited[1] != base[1]  # and the evaluation drives it
 
 
+def test_a_run_that_clones_first_evaluates_its_cloned_start(tmp_path):
+    """A Gaussian run warm-started by behaviour cloning is evaluated twice, its bc.pt beside its
+    fine-tuned planner; one from scratch, and the bridge, once."""
+    variants = {
+        "bc": ["finetune.policy=gaussian", "finetune.gaussian.bc_epochs=2"],
+        "scratch": ["finetune.policy=gaussian"],
+    }
+    runs = plan_sweep(replace(_cfg(tmp_path), variants=variants | {"il1": []}, seeds=[0]))
+    evals = {r.variant: r.evals for r in runs}
+    assert set(evals["bc"]) == {"bc", "finetuned"}
+    assert evals["bc"]["bc"][0].endswith("checkpoints/bc.pt")
+    assert set(evals["scratch"]) == {"finetuned"}
+    assert set(evals["il1"]) == {"pretrained", "finetuned"}
+
+
 class StageRanError(Exception):
     """A stage was run where none should have been."""
 

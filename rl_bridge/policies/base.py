@@ -107,6 +107,11 @@ class Policy(ABC):
     def load(self, ckpt: Checkpoint, path: Path | str) -> nn.Module:
         """A fine-tuning checkpoint's actor, which plans with ``act(obs, stochastic)``."""
 
+    def clones_first(self, settings: Any) -> bool:
+        """Whether a run of these fine-tuning settings (a ``FinetuneConfig``) starts with
+        behaviour cloning, whose result it keeps as ``checkpoints/bc.pt`` before PPO."""
+        return False
+
 
 class DemoSampler:
     """Random demonstration batches for the IL regulariser (the training split's frames), on

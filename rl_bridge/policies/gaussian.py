@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
+from typing import Any
 
 import torch
 from tqdm import tqdm
@@ -46,6 +47,9 @@ def _clone(policy: GaussianPolicy, frames, g: GaussianConfig, seed: int) -> list
 class GaussianBaseline(Policy):
     name = "gaussian"
     starts_from_imitation = False
+
+    def clones_first(self, settings: Any) -> bool:
+        return settings.gaussian.bc_epochs > 0
 
     def build_kit(
         self, settings: KitSettings, init: Init, device: torch.device, resume: bool

@@ -23,6 +23,7 @@ from rl_bridge.pipeline import (
 )
 from rl_bridge.policies import POLICIES
 from rl_bridge.sweep.runs import Run, Stage
+from rl_bridge.train.finetune import bc_checkpoint
 
 # Keys that only say where a stage reads or writes, or where it runs (the Ray collector backend
 # collects the local backend's batches; a GPU learner, or one whose thread count follows the
@@ -182,8 +183,11 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
         "pretrained": (str(imitation), store / "eval" / f"{k_imitation}-{k_eval}.json"),
         "finetuned": (str(finetuned), store / "eval" / f"{k_ft}-{k_eval}.json"),
     }
-    if not POLICIES[ft.policy].starts_from_imitation:  # a Gaussian baseline
+    policy = POLICIES[ft.policy]
+    if not policy.starts_from_imitation:  # a Gaussian baseline
         del evals["pretrained"]
+    if policy.clones_first(ft):  # its behaviour-cloned start, evaluated as its own planner
+        evals["bc"] = (str(bc_checkpoint(ft.out)), store / "eval" / f"{k_ft}-bc-{k_eval}.json")
     if variant in cfg.imitation_only:
         stages = [s for s in stages if s.name != "finetune"]
         del evals["finetuned"]

@@ -162,8 +162,9 @@ def run_sweep_ray(
 
 
 def _source(run: Run, planner: str) -> Stage:
-    """The stage that writes a run's planner: fine-tuning, or the last before it (imitation)."""
-    tuning = planner == "finetuned"
+    """The stage that writes a run's planner: fine-tuning (its result, or its behaviour-cloned
+    start), or the last before it (imitation)."""
+    tuning = planner != "pretrained"
     return [s for s in run.stages if (s.name == "finetune") == tuning][-1]
 
 

@@ -73,6 +73,11 @@ def check_config(cfg: FinetuneConfig) -> None:
         )
 
 
+def bc_checkpoint(out: str | Path) -> Path:
+    """Where a run that starts with behaviour cloning keeps the cloned policy, before PPO."""
+    return Path(out) / "checkpoints" / "bc.pt"
+
+
 class _Run:
     """A run directory's checkpoints and wall clock (earlier sessions of a resumed run count)."""
 
@@ -105,6 +110,8 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         learner.restore(run.last)
     else:
         save_config(cfg, Path(cfg.out))
+        if learner.kit.bc_losses:  # the behaviour-cloned start, a baseline of its own
+            run.save(bc_checkpoint(cfg.out))
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=cfg.out)
     for epoch, value in enumerate(learner.kit.bc_losses, 1):
         logger.log_scalar("bc/regression_loss", value, epoch)
