@@ -119,7 +119,7 @@ class BridgeActor(TensorDictModuleBase, Traced):
     @property
     def anchor_planner(self) -> BridgePlanner | None:
         """The planner whose anchors a plan starts from; None for full diffusion (none)."""
-        return self.planner if self.planner.gen.anchor.decisions else None
+        return self.planner.gen.anchor.ranked_from(self.planner)
 
     def act(
         self,

@@ -14,7 +14,7 @@ line in ``GENERATORS``; the planner, the RL actor and the losses only call these
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Protocol, TypeVar
 
 import torch
 import torch.nn.functional as F
@@ -43,6 +43,9 @@ class AnchorSource(Protocol):
     def anchor_logits(self, ctx: Any) -> Tensor:
         """-> (B, K) classifier logits for an encoded scene."""
         ...
+
+
+S = TypeVar("S", bound=AnchorSource)
 
 
 def ranked_anchor(logits: Tensor, rank: int = 1) -> Tensor:
@@ -86,6 +89,10 @@ class ClassifierAnchor:
         """(B, k) indices of the k most likely anchors, best first."""
         return source.anchor_logits(ctx).topk(k, dim=-1).indices
 
+    def ranked_from(self, source: S) -> S | None:
+        """The planner whose anchors a plan starts from, to rank or describe; None without."""
+        return source
+
     def imitation_terms(self, source: AnchorSource, ctx: Any, target: Tensor) -> dict[str, Tensor]:
         """Imitation's classifier terms for the expert's nearest anchors target (B,):
         loss_cls, cls_accuracy and the (B, K) anchor_logits (detached)."""
@@ -126,6 +133,9 @@ class NoAnchor(ClassifierAnchor):
 
     def top(self, source: AnchorSource, ctx: Any, k: int) -> Tensor:
         raise ValueError("a full-diffusion planner has no anchors to choose from")
+
+    def ranked_from(self, source: S) -> S | None:
+        return None
 
     def imitation_terms(self, source: AnchorSource, ctx: Any, target: Tensor) -> dict[str, Tensor]:
         """No classifier: zero terms, and no logits (so no accuracy rather than a 0)."""

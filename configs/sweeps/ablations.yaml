@@ -9,14 +9,17 @@
 # - the default planner driven with the classifier's 2nd, 3rd and 4th most likely anchor.
 # Only `bridge` and `full-geometric` are fine-tuned (the DPPO-style comparison: PPO on a plain
 # diffusion policy at the default budget); the rest stop after imitation.
-# The stages live with the baselines sweep's, so its bridge-il0.3 runs (the default: collection,
+# truncated diffusion is also run truncated at t = 0.5 (issue 37: on the first benchmark it tied
+# the bridge where the paper puts it 17 points behind).
+# The stages live with the baselines sweep's, so its `bridge` runs (the default: collection,
 # imitation and fine-tuning per seed) serve `bridge` here, and each seed's demonstrations serve
 # every variant.
-# Cost on 2 cores, measured over the 3 seeds: imitation 6-35 min per variant (more with more
-# anchors), fine-tuning 14-28 min (bridge) and 21-30 min (full diffusion), evaluations 1.7-4.6 min:
-# 3.2-4.1 h per seed (3.63, 4.12 and 3.17 h for seeds 0, 1 and 2), 10.9 h in all, resumable;
-# only=[variants] runs it in parts.
-# ledger=docs/ledger/ablations restores the runs recorded in git and records the new ones.
+# Cost on 2 cores, on the first benchmark (5 families evaluated), over its 3 seeds: imitation
+# 6-35 min per variant (more with more anchors), fine-tuning 14-28 min (bridge) and 21-30 min
+# (full diffusion), evaluations 1.7-4.6 min: 3.2-4.1 h per seed, 10.9 h in all, resumable;
+# only=[variants] runs it in parts. Not yet run on this benchmark (issue 37).
+# ledger=docs/ledger/ablations records each finished run, and restores it from a clean clone
+# (the first benchmark's records: docs/ledger/first-benchmark-ablations, stale on this one).
 out: runs/sweeps/ablations
 stages: runs/sweeps/baselines/stages
 pipeline: null  # the defaults
@@ -32,11 +35,14 @@ variants:
   truncated-geometric: [pretrain.planner.generator=truncated, pretrain.planner.beta_d=19.9]
   truncated-temporal: [pretrain.planner.generator=truncated, pretrain.planner.beta_d=19.9,
                        pretrain.planner.plan_space=temporal]
+  truncated-geometric-t0.5: [pretrain.planner.generator=truncated, pretrain.planner.beta_d=19.9,
+                             pretrain.planner.truncate_t=0.5]
   anchors20: [pretrain.planner.n_anchors=20]
   anchors120: [pretrain.planner.n_anchors=120]
 imitation_only: [bridge-anchor2, bridge-anchor3, bridge-anchor4, bridge-temporal, full-temporal,
-                 truncated-geometric, truncated-temporal, anchors20, anchors120]
+                 truncated-geometric, truncated-temporal, truncated-geometric-t0.5, anchors20,
+                 anchors120]
 seeds: [0, 1, 2]
 eval:
   episodes: 200
-  families: [clear, parked, stop-and-go, oncoming, oncoming-hard]
+  families: [clear, parked, stop-and-go, abort, oncoming, abort-hard, oncoming-hard]
