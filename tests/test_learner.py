@@ -13,12 +13,11 @@ from synthetic import tiny_planner
 from rl_bridge import keys
 from rl_bridge.benchmark import write_random_init
 from rl_bridge.checkpoint import load_checkpoint, save_checkpoint
-from rl_bridge.config import load_config
+from rl_bridge.config import load_config, to_dict
 from rl_bridge.errors import ConfigError
 from rl_bridge.train.collection import open_collector, sync_weights
 from rl_bridge.train.common import resolve_device
-from rl_bridge.train.finetune import FinetuneConfig, check_config
-from rl_bridge.train.learner import Learner
+from rl_bridge.train.finetune import FinetuneConfig, build_learner, check_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,7 +31,7 @@ def setup(tmp_path_factory) -> tuple[FinetuneConfig, list]:
         FinetuneConfig, ROOT / "configs" / "tiny" / "finetune.yaml",
         [f"init={init}", f"out={root / 'run'}", "collector.workers=1"],
     )  # fmt: skip
-    learner = Learner(cfg, torch.device("cpu"))
+    learner = build_learner(cfg, torch.device("cpu"))
     with open_collector(cfg.collector, cfg.env, learner.kit.collect_actor, 0, 0, 1) as collector:
         batches = [b.clone() for b in collector]
     return cfg, batches
@@ -48,7 +47,7 @@ def _changed(before: dict, module: torch.nn.Module) -> bool:
 
 def test_an_iteration_trains_the_critic_first_then_the_actor(setup):
     cfg, batches = setup
-    learner = Learner(cfg, torch.device("cpu"))
+    learner = build_learner(cfg, torch.device("cpu"))
     assert cfg.optim.critic_warmup == 1 and learner.kit.collect_actor is learner.kit.actor
     actor, critic = _params(learner.kit.actor), _params(learner.critic)
     stats = learner.iteration(batches[0].clone())
@@ -82,25 +81,25 @@ def test_a_new_policy_is_one_class_and_one_registry_line(setup, monkeypatch):
 
     monkeypatch.setitem(POLICIES, FrozenClassifier.name, FrozenClassifier())
     cfg, batches = setup
-    learner = Learner(replace(cfg, policy=FrozenClassifier.name), torch.device("cpu"))
+    learner = build_learner(replace(cfg, policy=FrozenClassifier.name), torch.device("cpu"))
     planner = learner.kit.actor.planner
     classifier, denoiser = _params(planner.classifier), _params(planner.denoiser)
     for batch in batches:  # the critic's warm-up, then one actor update
         learner.iteration(batch.clone())
     assert not _changed(classifier, planner.classifier) and _changed(denoiser, planner.denoiser)
-    ckpt = learner.checkpoint(elapsed_s=1.0)
+    ckpt = learner.checkpoint(to_dict(cfg), elapsed_s=1.0)
     assert ckpt.extra["policy"] == FrozenClassifier.name
     assert isinstance(actor_from_checkpoint(ckpt, "in memory"), BridgeActor)
 
 
 def test_a_learner_restores_what_it_saved(setup, tmp_path):
     cfg, batches = setup
-    learner = Learner(cfg, torch.device("cpu"))
+    learner = build_learner(cfg, torch.device("cpu"))
     for batch in batches:
         learner.iteration(batch.clone())
     learner.best = 0.5
-    path = save_checkpoint(tmp_path / "last.pt", learner.checkpoint(elapsed_s=12.0))
-    again = Learner(cfg, torch.device("cpu"), resume=True)
+    path = save_checkpoint(tmp_path / "last.pt", learner.checkpoint(to_dict(cfg), elapsed_s=12.0))
+    again = build_learner(cfg, torch.device("cpu"), resume=True)
     again.restore(path)
     assert again.counters == learner.counters and again.best == 0.5
     assert again.elapsed_before == 12.0
@@ -110,12 +109,12 @@ def test_a_learner_restores_what_it_saved(setup, tmp_path):
     assert restored and all(
         torch.equal(v["exp_avg"], saved[k]["exp_avg"]) for k, v in restored.items()
     )
-    assert load_checkpoint(path).config == learner.checkpoint(0.0).config
+    assert load_checkpoint(path).config == to_dict(cfg)
 
 
 def test_a_separate_collect_actor_gets_the_learners_weights(setup):
     cfg, batches = setup
-    learner = Learner(cfg, torch.device("cpu"))
+    learner = build_learner(cfg, torch.device("cpu"))
     learner.kit.collect_actor = copy.deepcopy(learner.kit.actor)  # as on a GPU learner
     before = _params(learner.kit.collect_actor)
     for batch in batches:
@@ -148,7 +147,7 @@ def test_collector_workers_plan_with_the_weights_last_synced(setup):
     the batch's log-probs are those of the changed weights, recomputed here without a trace
     (a trace that kept the weights it was traced with fails this)."""
     cfg, _ = setup
-    learner = Learner(cfg, torch.device("cpu"))
+    learner = build_learner(cfg, torch.device("cpu"))
     actor = learner.kit.collect_actor
     with open_collector(cfg.collector, cfg.env, actor, 0, 0, 1) as collector:
         for i, batch in enumerate(collector):
@@ -179,7 +178,7 @@ def test_a_worker_that_fails_to_start_stops_the_run_within_seconds(setup):
     cfg, _ = setup
     env = replace(cfg.env, families=["no-such-family", "clear"], weights=[0.5, 0.5])
     collector = replace(cfg.collector, workers=2)
-    actor = Learner(cfg, torch.device("cpu")).kit.collect_actor
+    actor = build_learner(cfg, torch.device("cpu")).kit.collect_actor
     start = time.perf_counter()
     with (
         pytest.raises(CollectorError, match=r"failed to start \(ScenarioError: .*no-such-family"),
@@ -209,7 +208,7 @@ def test_a_worker_that_raises_mid_run_ends_it_in_one_line(setup, tmp_path, monke
 
     monkeypatch.setattr(OvertakingEnv, "advance", failing)
     cfg, _ = setup
-    actor = Learner(cfg, torch.device("cpu")).kit.collect_actor
+    actor = build_learner(cfg, torch.device("cpu")).kit.collect_actor
     logs = WorkerLogs(tmp_path / "workers")
     mp.set_start_method("fork", force=True)
     try:

@@ -21,9 +21,10 @@ from tqdm import tqdm
 
 from envs.scenario import ScenarioError, family_name, with_reward
 from rl_bridge.checkpoint import save_checkpoint
-from rl_bridge.config import save_config
+from rl_bridge.config import save_config, to_dict
 from rl_bridge.errors import ConfigError
 from rl_bridge.families import TRAINABLE, load_families
+from rl_bridge.policies import POLICIES, Init, KitSettings, PolicyKit
 from rl_bridge.train.collection import (
     CollectorError,
     WorkerLogs,
@@ -34,7 +35,8 @@ from rl_bridge.train.collection import (
 )
 from rl_bridge.train.common import resolve_device, seed_everything
 from rl_bridge.train.finetune_config import FinetuneConfig
-from rl_bridge.train.learner import Learner, log_stats
+from rl_bridge.train.learner import Learner
+from rl_bridge.train.threads import ThreadTuner
 from rl_bridge.train.validation import (
     evaluate_checkpoint,
     log_evaluation,
@@ -73,6 +75,30 @@ def check_config(cfg: FinetuneConfig) -> None:
         )
 
 
+def build_policy(cfg: FinetuneConfig, device: torch.device, resume: bool = False) -> PolicyKit:
+    """The kit of ``cfg.policy`` on ``device``, from the few settings a policy reads; the init
+    checkpoint gives the bridge its weights and the Gaussian its encoder's architecture (and,
+    for both, the default demonstrations)."""
+    settings = KitSettings(
+        cfg.data,
+        cfg.seed,
+        cfg.actor,
+        cfg.loss,
+        cfg.gaussian,
+        cfg.optim.lr_actor,
+        cfg.optim.lr_classifier,
+        cfg.optim.demo_batch,
+    )
+    return POLICIES[cfg.policy].build_kit(settings, Init.load(cfg.init), device, resume)
+
+
+def build_learner(cfg: FinetuneConfig, device: torch.device, resume: bool = False) -> Learner:
+    """The run's learner: its policy kit, and of the config only what an update reads."""
+    tuner = ThreadTuner(cfg.threads, cfg.adapt_threads)
+    kit = build_policy(cfg, device, resume)
+    return Learner(kit, cfg.optim, cfg.collector.frames_per_batch, tuner, device)
+
+
 def bc_checkpoint(out: str | Path) -> Path:
     """Where a run that starts with behaviour cloning keeps the cloned policy, before PPO."""
     return Path(out) / "checkpoints" / "bc.pt"
@@ -86,12 +112,13 @@ class _Run:
         self.last, self.best = root / "checkpoints" / "last.pt", root / "checkpoints" / "best.pt"
         self.learner = learner
         self.start = start
+        self.config = to_dict(cfg)  # what each checkpoint records to rebuild the run
 
     def elapsed_s(self) -> float:
         return self.learner.elapsed_before + time.monotonic() - self.start
 
     def save(self, path: Path, evaluation: dict | None = None) -> None:
-        save_checkpoint(path, self.learner.checkpoint(self.elapsed_s(), evaluation))
+        save_checkpoint(path, self.learner.checkpoint(self.config, self.elapsed_s(), evaluation))
 
 
 def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
@@ -104,7 +131,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     if not resume and last_path.exists():
         raise ConfigError(f"{cfg.out} already holds a run; pass --resume or choose another out=DIR")
     seed_everything(cfg.seed)
-    learner = Learner(cfg, device, resume)
+    learner = build_learner(cfg, device, resume)
     run = _Run(cfg, learner, start)
     if resume:
         learner.restore(run.last)
@@ -185,7 +212,9 @@ def _log_iteration(
 ) -> None:
     """The batch's episodes, the update's statistics, and the iteration's (collect, learn) s."""
     log_batch(logger, batch, step, cfg.env.families)
-    log_stats(logger, stats, cfg, learner.kit, step)
+    _log_stats(logger, stats, learner.kit, step)
+    logger.log_scalar("train/min_std_sample", cfg.actor.min_std_sample, step)
+    logger.log_scalar("train/min_std_logprob", cfg.actor.min_std_logprob, step)
     _log_timing(logger, cfg, batch.numel(), *seconds, step)
     logger.log_scalar("train/threads", learner.tuner.threads, step)
 
@@ -202,3 +231,15 @@ def _log_timing(
     logger.log_scalar("train/control_steps_per_s", plans * cfg.env.control_steps / collect_s, step)
     logger.log_scalar("time/collect_s", collect_s, step)
     logger.log_scalar("time/learn_s", learn_s, step)
+
+
+def _log_stats(logger: TensorboardLogger, stats: dict, kit: PolicyKit, step: int) -> None:
+    """An iteration's figures: per-decision PPO vectors as ppo/<name>/<decision> (the kit names
+    its decisions), losses under losses/, the rest under train/."""
+    for k, v in stats.items():
+        if isinstance(v, torch.Tensor) and v.ndim == 1:
+            for j, x in enumerate(v.tolist()):
+                logger.log_scalar(f"ppo/{k}/{kit.decision(j)}", x, step)
+        else:
+            group = "losses" if k.startswith("loss") else "train"
+            logger.log_scalar(f"{group}/{k}", float(v), step)

@@ -14,57 +14,43 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives.value import GAE
-from torchrl.record.loggers import TensorboardLogger
 
 from rl_bridge import keys
 from rl_bridge.checkpoint import Checkpoint, capture_rng, load_checkpoint, restore_rng
-from rl_bridge.config import to_dict
 from rl_bridge.errors import CheckpointError
-from rl_bridge.policies import POLICIES, Init, KitSettings, PolicyKit
+from rl_bridge.policies import PolicyKit
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard
-from rl_bridge.train.finetune_config import FinetuneConfig
+from rl_bridge.train.finetune_config import OptimConfig
 from rl_bridge.train.threads import ThreadTuner
 
 CHECKPOINT_KIND = "finetune"
 
 
-def build_policy(cfg: FinetuneConfig, device: torch.device, resume: bool = False) -> PolicyKit:
-    """The kit of ``cfg.policy`` on ``device``, from the few settings a policy reads; the init
-    checkpoint gives the bridge its weights and the Gaussian its encoder's architecture (and,
-    for both, the default demonstrations)."""
-    settings = KitSettings(
-        cfg.data,
-        cfg.seed,
-        cfg.actor,
-        cfg.loss,
-        cfg.gaussian,
-        cfg.optim.lr_actor,
-        cfg.optim.lr_classifier,
-        cfg.optim.demo_batch,
-    )
-    return POLICIES[cfg.policy].build_kit(settings, Init.load(cfg.init), device, resume)
-
-
 class Learner:
-    """The policy kit, the critic's optimiser and the run's counters, on ``device``."""
+    """The policy kit, the critic's optimiser and the run's counters, on ``device``: it reads
+    the optimiser's settings and the batch's size, nothing else of the run's config."""
 
-    def __init__(self, cfg: FinetuneConfig, device: torch.device, resume: bool = False) -> None:
-        self.cfg = cfg
-        self.device = device
-        self.kit: PolicyKit = build_policy(cfg, device, resume)
-        self.critic = self.kit.critic
+    def __init__(
+        self,
+        kit: PolicyKit,
+        optim: OptimConfig,
+        batch_frames: int,
+        tuner: ThreadTuner,
+        device: torch.device,
+    ) -> None:
+        self.kit, self.optim, self.tuner, self.device = kit, optim, tuner, device
+        self.critic = kit.critic
         self.critic_opt = torch.optim.AdamW(
-            self.critic.parameters(), lr=cfg.optim.lr_critic, weight_decay=0.0
+            self.critic.parameters(), lr=optim.lr_critic, weight_decay=0.0
         )
-        self.gae = GAE(gamma=cfg.optim.gamma, lmbda=cfg.optim.lmbda, value_network=self.critic)
+        self.gae = GAE(gamma=optim.gamma, lmbda=optim.lmbda, value_network=self.critic)
         self.buffer = ReplayBuffer(
-            storage=LazyTensorStorage(cfg.collector.frames_per_batch, device=device),
+            storage=LazyTensorStorage(batch_frames, device=device),
             sampler=SamplerWithoutReplacement(),
-            batch_size=cfg.optim.minibatch,
+            batch_size=optim.minibatch,
         )
-        self.guard = NonFiniteGuard(cfg.optim.nonfinite_patience)
-        self.tuner = ThreadTuner(cfg.threads, cfg.adapt_threads)
+        self.guard = NonFiniteGuard(optim.nonfinite_patience)
         self.counters = {"iteration": 0, "frames": 0}
         self.best = -1.0
         self.elapsed_before = 0.0  # wall time of the earlier sessions of a resumed run
@@ -84,7 +70,10 @@ class Learner:
         self.elapsed_before = ckpt.extra.get("elapsed_s", 0.0)
         restore_rng(ckpt.rng)
 
-    def checkpoint(self, elapsed_s: float, evaluation: dict | None = None) -> Checkpoint:
+    def checkpoint(
+        self, config: dict, elapsed_s: float, evaluation: dict | None = None
+    ) -> Checkpoint:
+        """Everything to resume from, with the run's config (a dict) to rebuild it."""
         return Checkpoint(
             kind=CHECKPOINT_KIND,
             model={**self.kit.state(), "critic": self.critic.module.state_dict()},
@@ -94,7 +83,7 @@ class Learner:
             },
             counters=dict(self.counters),
             rng=capture_rng(),
-            config=to_dict(self.cfg),
+            config=config,
             extra={
                 **self.kit.extra,
                 "best_success": self.best,
@@ -107,7 +96,7 @@ class Learner:
         """One PPO iteration on a collected batch; returns its losses and diagnostics."""
         self.counters["iteration"] += 1
         self.counters["frames"] += batch.numel()
-        cfg = self.cfg.optim
+        cfg = self.optim
         batch = batch.to(self.device)
         batch.set(("next", keys.REWARD), batch.get(("next", keys.REWARD)) * cfg.reward_scale)
         with torch.no_grad():
@@ -125,7 +114,7 @@ class Learner:
 
     def _ppo_epochs(self, flat: TensorDictBase, warmup: bool) -> dict[str, torch.Tensor | float]:
         """PPO epochs over one batch; returns the mean of every loss and diagnostic."""
-        cfg, kit, guard = self.cfg.optim, self.kit, self.guard
+        cfg, kit, guard = self.optim, self.kit, self.guard
         sums: dict[str, torch.Tensor] = {}
         count = 0
         n_mb = max(flat.numel() // cfg.minibatch, 1)
@@ -174,19 +163,3 @@ class Learner:
         stats["warmup"] = float(warmup)
         stats["minibatches"] = count
         return stats
-
-
-def log_stats(
-    logger: TensorboardLogger, stats: dict, cfg: FinetuneConfig, kit: PolicyKit, step: int
-) -> None:
-    """An iteration's figures: per-decision PPO vectors as ppo/<name>/<decision> (the kit names
-    its decisions), losses under losses/, the rest under train/."""
-    for k, v in stats.items():
-        if isinstance(v, torch.Tensor) and v.ndim == 1:
-            for j, x in enumerate(v.tolist()):
-                logger.log_scalar(f"ppo/{k}/{kit.decision(j)}", x, step)
-        else:
-            group = "losses" if k.startswith("loss") else "train"
-            logger.log_scalar(f"{group}/{k}", float(v), step)
-    logger.log_scalar("train/min_std_sample", cfg.actor.min_std_sample, step)
-    logger.log_scalar("train/min_std_logprob", cfg.actor.min_std_logprob, step)
