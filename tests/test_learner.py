@@ -92,6 +92,18 @@ def test_a_new_policy_is_one_class_and_one_registry_line(setup, monkeypatch):
     assert isinstance(actor_from_checkpoint(ckpt, "in memory"), BridgeActor)
 
 
+def test_a_checkpoint_from_before_the_policy_registry_holds_the_bridge(setup):
+    """Fine-tuning checkpoints written before issue 38 name no policy (the Gaussian ones did):
+    they load as the bridge they hold."""
+    from rl_bridge.actor import BridgeActor
+    from rl_bridge.policies import actor_from_checkpoint
+
+    cfg, _ = setup
+    ckpt = build_learner(cfg, torch.device("cpu")).checkpoint(to_dict(cfg), elapsed_s=0.0)
+    del ckpt.extra["policy"]
+    assert isinstance(actor_from_checkpoint(ckpt, "in memory"), BridgeActor)
+
+
 def test_a_learner_restores_what_it_saved(setup, tmp_path):
     cfg, batches = setup
     learner = build_learner(cfg, torch.device("cpu"))
