@@ -8,14 +8,17 @@ planner's states), keeps those frames by the demonstrations' filter, and fine-tu
 on demonstrations plus every round so far (a warm start: anchors and normalisation unchanged).
 A frame at which oncoming traffic changed the expert's decision (it held back or aborted an
 overtake, ``Expert.held_back``) is dropped, so aggregated data, like the demonstrations, never
-shows a reaction to oncoming traffic; ``meta.json`` keeps the share dropped per family.
+shows a reaction to oncoming traffic; ``meta.json`` keeps the share per family. With
+``reactions: true`` DAgger is instead a baseline for fine-tuning: it may roll out on the
+families fine-tuning trains on (role ``train``) and keeps the expert's waits and aborts there,
+the imitation-side answer to the states the demonstrations never show.
 
 A run directory holds ``round_<r>/demos`` (a dataset), ``round_<r>/pretrain`` (a pretraining
 run) per round, ``rounds.json`` (per round: the planner's success on its own rollouts, frames)
 and, once the last round is trained, ``checkpoints/best.pt`` (the aggregated planner). Every
 round's dataset and training are resumable stages, so re-running continues where it stopped.
-Seeds come from the demo range, after the demonstrations' own; families must be among those the
-demonstrations come from, so `oncoming` never enters imitation.
+Seeds come from the demo range, after the demonstrations' own; without ``reactions`` families
+must be among those the demonstrations come from, so `oncoming` never enters imitation.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset, write_dataset
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner
-from rl_bridge.families import load_families
+from rl_bridge.families import TRAINABLE, load_families
 from rl_bridge.policy import PlannerConfig
 from rl_bridge.train.pretrain import CHECKPOINT_KIND, PretrainConfig, PretrainOptimConfig, pretrain
 
@@ -77,11 +80,33 @@ class DaggerConfig:
         "choice to start an overtake, no aborts; 2: every state)",
         gt=0,
     )
+    reactions: bool = param(
+        False,
+        "keep the frames at which oncoming traffic changed the expert's decision (its waits and "
+        "aborts) and allow train families: DAgger as a baseline taught what fine-tuning must "
+        "find; false keeps imitation free of them",
+    )
     workers: int = param(2, "rollout worker processes", ge=1)
     threads: int = param(2, "torch CPU threads of the training", ge=1)
     seed: int = param(0, "seed of the filter, split and batches")
     filter: FilterConfig = field(default_factory=FilterConfig)
     train: DaggerTrainConfig = field(default_factory=DaggerTrainConfig)
+
+
+def check_families(cfg: DaggerConfig, demonstrated: list[str]) -> None:
+    """The rolled-out families: demo families that the demonstrations hold, or, with
+    ``reactions``, any family fine-tuning may train on."""
+    if cfg.reactions:
+        load_families(cfg.families, "families", roles=TRAINABLE)
+        return
+    load_families(cfg.families, "families", roles=("demo",))
+    unknown = [f for f in cfg.families if f not in demonstrated]
+    if unknown:
+        raise ConfigError(
+            f"config key 'families': {unknown} are not demonstrated ({', '.join(demonstrated)}); "
+            "imitation never sees other families (reactions: true makes DAgger a baseline that "
+            "may)"
+        )
 
 
 def round_seeds(cfg: DaggerConfig, demo_seeds: tuple[int, int], r: int) -> list[int]:
@@ -181,8 +206,11 @@ def relabel_rollouts(
         plans[family] += len(ep["held_back"])
         lateral = np.abs(ep["observation"][:, 0, EGO_LATERAL])
         # a label where oncoming traffic changed the expert's decision would teach imitation the
-        # waits and aborts it must not see: those frames are dropped
-        frames.add(ep, family, seed, eligible=(lateral <= cfg.max_lateral) & ~ep["held_back"])
+        # waits and aborts it must not see: those frames are dropped, but for the baseline
+        eligible = lateral <= cfg.max_lateral
+        frames.add(
+            ep, family, seed, eligible=eligible if cfg.reactions else eligible & ~ep["held_back"]
+        )
     rates = {f: 100.0 * n / cfg.episodes for f, n in successes.items()}
     meta = {
         "config": to_dict(cfg),
@@ -192,7 +220,10 @@ def relabel_rollouts(
         "seeds": [seeds[0], seeds[-1]],
         "filter": {**asdict(frames.stats), "kept": frames.stats.kept},
         "planner_success": rates,
-        "oncoming_decisions_dropped": {f: held_back[f] / max(plans[f], 1) for f in cfg.families},
+        # the share of plans at which oncoming traffic changed the expert's decision: dropped,
+        # or kept with reactions
+        "oncoming_decisions": {f: held_back[f] / max(plans[f], 1) for f in cfg.families},
+        "reactions_kept": cfg.reactions,
     }
     write_dataset(out, frames.build(), meta)
     return rates
@@ -232,14 +263,8 @@ def dagger(cfg: DaggerConfig, resume: bool = False) -> Path:
     run = Path(cfg.out)
     if (run / "config.yaml").exists() and not resume:
         raise ConfigError(f"{run} already holds a run; pass --resume or choose another out=DIR")
-    load_families(cfg.families, "families", roles=("demo",))
     demos = DemoDataset.load(cfg.data)
-    unknown = [f for f in cfg.families if f not in demos.meta.get("families", [])]
-    if unknown:
-        raise ConfigError(
-            f"config key 'families': {unknown} are not demonstrated in {cfg.data}; allowed: "
-            f"{', '.join(demos.meta.get('families', []))} (imitation never sees other families)"
-        )
+    check_families(cfg, demos.meta.get("families", []))
     init = load_checkpoint(cfg.init, kind=CHECKPOINT_KIND)
     control_steps = demos.meta.get("config", {}).get("control_steps", 5)
     if not (run / "config.yaml").exists():

@@ -25,7 +25,7 @@ from envs.rollout import evaluate
 from rl_bridge.checkpoint import finished
 from rl_bridge.collect import CollectConfig, collect_demos, episode_seeds
 from rl_bridge.config import param, save_config
-from rl_bridge.dagger import DaggerConfig, dagger, final_checkpoint
+from rl_bridge.dagger import DaggerConfig, check_families, dagger, final_checkpoint
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner, check_anchor_rank, load_actor
 from rl_bridge.families import load_families
@@ -103,13 +103,7 @@ def check_stages(
         pre.planner.check()
     if agg.rounds:
         with _under("dagger"):
-            load_families(agg.families, "families", roles=("demo",))
-            undemonstrated = [f for f in agg.families if f not in collect.families]
-            if undemonstrated:
-                raise ConfigError(
-                    f"config key 'families': {undemonstrated} are not among collect.families "
-                    f"({', '.join(collect.families)})"
-                )
+            check_families(agg, collect.families)
     if finetune:
         with _under("finetune"):
             check_config(ft)

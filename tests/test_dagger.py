@@ -152,10 +152,36 @@ def test_frames_where_oncoming_traffic_changed_the_decision_are_dropped(planner,
     )
     rates = relabel_rollouts(cfg, str(planner), list(range(60_000, 60_004)), tmp_path / "d", 5)
     kept = DemoDataset.load(tmp_path / "d")
-    share = kept.meta["oncoming_decisions_dropped"][str(family)]
+    share = kept.meta["oncoming_decisions"][str(family)]
     assert 0 < share < 1 and set(rates) == {str(family)}
     # with the filter off, every frame but the held-back ones is kept
     eligible = kept.meta["filter"]["frames"]
     assert len(kept.frames["observation"]) == eligible
     total = eligible / (1 - share)
     assert total - eligible == pytest.approx(share * total) and total - eligible >= 1
+
+
+def test_the_baseline_keeps_the_experts_reactions_on_train_families(planner, tmp_path):
+    """reactions: true allows a train family and keeps exactly the frames at which oncoming
+    traffic changed the expert's decision, which the default drops (shown on a demo copy of
+    `abort`, the same episodes); without it `abort` itself is refused."""
+    from rl_bridge.dagger import check_families, relabel_rollouts
+
+    with pytest.raises(ConfigError, match="'families'.*abort"):
+        check_families(load_config(DaggerConfig, None, ["families=[abort]"]), ["clear"])
+    text = (Path(__file__).resolve().parents[1] / "configs/scenarios/abort.yaml").read_text()
+    copy = tmp_path / "abort-demo.yaml"
+    copy.write_text(
+        text.replace("role: train", "role: demo").replace("name: abort", "name: abort-demo")
+    )
+    base = [f"families=[{copy}]", "episodes=2", "workers=1", "filter.enabled=false"]
+    kept = {}
+    for reactions in (False, True):
+        cfg = load_config(DaggerConfig, None, [*base, f"reactions={str(reactions).lower()}"])
+        relabel_rollouts(cfg, str(planner), [60_000, 60_001], tmp_path / str(reactions), 5)
+        kept[reactions] = DemoDataset.load(tmp_path / str(reactions))
+    check_families(load_config(DaggerConfig, None, ["families=[abort]", "reactions=true"]), [])
+    share = kept[True].meta["oncoming_decisions"][str(copy)]
+    frames = {r: len(d.frames["observation"]) for r, d in kept.items()}
+    assert kept[True].meta["reactions_kept"] and share > 0
+    assert frames[True] - frames[False] == round(share * frames[True])

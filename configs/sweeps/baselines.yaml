@@ -8,9 +8,10 @@
 # Costs measured alone, one stage each: a default bridge fine-tuning 8 min 53 s (docs/speed.md
 # has the collector's speed-up since), a 7-family 200-episode evaluation 130-150 s, a default
 # pretraining about 820 s, collection about 4 min. docs/history.md's baselines tables are this
-# sweep on the first benchmark's defaults (about 4 h). Not in it yet: the DAgger row, which needs
-# aggregation on the families fine-tuning trains on with the expert's reactions kept (dagger_il.py
-# aggregates demo families only and drops them). Run it in the background; re-run to resume.
+# sweep on the first benchmark's defaults (about 4 h). `dagger` is the imitation-side answer:
+# DAgger from each seed's imitation planner on the families fine-tuning trains on, the expert's
+# waits and aborts kept (dagger.reactions), 3 rounds of 100 episodes per family, 4 epochs each;
+# it stops after aggregation. Run it in the background; re-run to resume.
 out: runs/sweeps/baselines
 pipeline: null  # the defaults
 variants:
@@ -18,6 +19,9 @@ variants:
   bridge-il0: [finetune.loss.il_coef=0.0]
   gaussian-scratch: [finetune.policy=gaussian, finetune.loss.il_coef=0.0]
   gaussian-bc: [finetune.policy=gaussian, finetune.gaussian.bc_epochs=5, finetune.loss.il_coef=1.0]
+  dagger: [dagger.rounds=3, dagger.reactions=true, dagger.episodes=100,
+           "dagger.families=[oncoming, abort, clear, parked, stop-and-go]"]
+imitation_only: [dagger]
 seeds: [0, 1, 2]
 eval:
   episodes: 200

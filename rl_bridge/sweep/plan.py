@@ -43,6 +43,7 @@ ADDED_DEFAULTS = {
     "planner.truncate_t": 0.05,
     "anchor_rank": 1,
     "ego_motion_swap": 0.0,
+    "reactions": False,
 }
 
 
