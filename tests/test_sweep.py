@@ -296,3 +296,12 @@ def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
     broken.write_text("{")
     with pytest.raises(UserError, match="not a readable ledger record"):
         run_sweep(_cfg(tmp_path / "again", f"ledger={ledger}"), runner=_refuse)
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "configs" / "sweeps").glob("*.yaml")), ids=lambda p: p.stem
+)
+def test_every_sweep_config_plans(path, tmp_path):
+    """Each shipped sweep plans and passes every stage's checks (families, roles, overrides)."""
+    runs = plan_sweep(load_config(SweepConfig, path, [f"out={tmp_path}"]))
+    assert runs and all(run.stages for run in runs)
