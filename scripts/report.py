@@ -8,20 +8,24 @@ tensorboard/ directory, and the GIF replays the evaluated planners (or --gif's) 
 seed of --gif-family with their plans drawn: by default the first of --gif-search seeds on which
 their outcomes differ. ``--sweep DIR`` instead aggregates a sweep's finished runs (means over
 seeds with 95 % intervals, per-seed values, cost, curves with bands; rl_bridge/report/sweep.py).
+``--tables FILE`` checks the sweep tables marked in a Markdown file against the ledgers they
+name (rl_bridge/sweep/tables.py), run from the repository's root; ``--write`` rewrites them.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from envs import FAMILIES
 from envs.seeds import SEED_RANGES
 from rl_bridge.config import run_cli
-from rl_bridge.errors import ConfigError
+from rl_bridge.errors import ConfigError, UserError
 from rl_bridge.families import load_families
 from rl_bridge.outputs import new_dir
 from rl_bridge.report import build_report, load_result
 from rl_bridge.report.sweep import write_sweep_report
+from rl_bridge.sweep.tables import check_tables, write_tables
 
 
 def main() -> None:
@@ -31,6 +35,10 @@ def main() -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--results", nargs="+", help="results JSONs of scripts/evaluate.py --out")
     source.add_argument("--sweep", help="a sweep directory: aggregate its finished runs")
+    source.add_argument(
+        "--tables", nargs="+", type=Path, help="Markdown files whose marked tables to check"
+    )
+    parser.add_argument("--write", action="store_true", help="with --tables: rewrite them")
     parser.add_argument("--runs", nargs="*", default=[], help="run directories to draw curves of")
     parser.add_argument(
         "--out", help="report directory (created; default with --sweep: SWEEP/report)"
@@ -53,6 +61,9 @@ def main() -> None:
         "--gif-search", type=int, default=10, help="evaluation seeds searched for the GIF's seed"
     )
     args = parser.parse_args()
+    if args.tables:
+        _tables(args.tables, args.write)
+        return
     if args.out:
         new_dir(args.out, "--out")
     if args.sweep:
@@ -79,6 +90,19 @@ def main() -> None:
         args.gif_search,
     )
     print(f"report: {report}")
+
+
+def _tables(docs: list[Path], write: bool) -> None:
+    for doc in docs:
+        if write:
+            write_tables(doc)
+            print(f"tables: {doc} rewritten from its ledgers")
+            continue
+        diff = check_tables(doc)
+        if diff:
+            print(diff)
+            raise UserError(f"{doc}: its tables differ from the ledgers' (above); --write mends")
+        print(f"tables: {doc} matches its ledgers")
 
 
 if __name__ == "__main__":

@@ -167,7 +167,7 @@ def test_the_baseline_keeps_the_experts_reactions_on_train_families(planner, tmp
     `abort`, the same episodes); without it `abort` itself is refused."""
     from rl_bridge.dagger import check_families, relabel_rollouts
 
-    with pytest.raises(ConfigError, match="'families'.*abort"):
+    with pytest.raises(ConfigError, match=r"'families'.*abort"):
         check_families(load_config(DaggerConfig, None, ["families=[abort]"]), ["clear"])
     text = (Path(__file__).resolve().parents[1] / "configs/scenarios/abort.yaml").read_text()
     copy = tmp_path / "abort-demo.yaml"

@@ -298,6 +298,32 @@ def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
         run_sweep(_cfg(tmp_path / "again", f"ledger={ledger}"), runner=_refuse)
 
 
+def test_marked_tables_are_checked_and_written_from_the_ledger(sweep, tmp_path, monkeypatch):
+    """A docs table marked with its sweep, ledger and metric is the sweep report's table over
+    the ledger's records: a wrong cell shows in the diff, --write mends it, and a run whose
+    record is missing leaves its seed out."""
+    from rl_bridge.report.sweep import summary_table
+    from rl_bridge.sweep.tables import check_tables, write_tables
+
+    monkeypatch.chdir(ROOT)
+    out, _ = sweep
+    ledger = tmp_path / "ledger"
+    for run in plan_sweep(_cfg(out)):
+        ledger_record(run, ledger)
+    expected = summary_table(aggregate_runs(load_runs(out)), "success_rate", per_seed=True)
+    mark = f"<!-- sweep-table {TINY} {ledger} success_rate -->"
+    wrong = expected.replace(" [", " [1", 1)
+    doc = tmp_path / "results.md"
+    doc.write_text(f"# Results\n\n{mark}\n{wrong}\n<!-- /sweep-table -->\n\nText.\n")
+    diff = check_tables(doc)
+    assert f"-{wrong.splitlines()[2]}" in diff and f"+{expected.splitlines()[2]}" in diff
+    write_tables(doc)
+    assert check_tables(doc) == ""
+    assert doc.read_text() == f"# Results\n\n{mark}\n{expected}\n<!-- /sweep-table -->\n\nText.\n"
+    (ledger / "il0" / "seed_1.json").unlink()
+    assert "| il0, finetuned | 1 |" in check_tables(doc)
+
+
 @pytest.mark.parametrize(
     "path", sorted((ROOT / "configs" / "sweeps").glob("*.yaml")), ids=lambda p: p.stem
 )

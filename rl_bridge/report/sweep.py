@@ -23,6 +23,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from envs import FAMILIES
+from rl_bridge.errors import UserError
 from rl_bridge.report.sweep_runs import RunResult, load_runs
 
 RATES = ("success_rate", "collision_rate")  # episode fractions [%]: two-level bootstrap
@@ -140,11 +141,14 @@ def sweep_table(agg: dict) -> str:
     return "\n".join(rows)
 
 
-def summary_table(agg: dict, metric: str = "success_rate") -> str:
-    """Markdown: one row per planner, one column per family, "mean [95 % CI]" of ``metric``.
+def summary_table(agg: dict, metric: str = "success_rate", per_seed: bool = False) -> str:
+    """Markdown: one row per planner, one column per family, "mean [95 % CI]" of ``metric``
+    (and each seed's value, with ``per_seed``).
 
     Variants that share a planner (the bridge variants' one imitation planner per seed) share
     its evaluation files; they get one row naming them all."""
+    if metric not in HEADERS:
+        raise UserError(f"metric {metric!r}: allowed {', '.join(HEADERS)}")
     families = _table_families(agg)
     rows: dict[tuple, list[str]] = {}  # (planner, its evaluation files) -> variants
     cells: dict[tuple, tuple[str, list[str], int]] = {}
@@ -154,7 +158,9 @@ def summary_table(agg: dict, metric: str = "success_rate") -> str:
             rows.setdefault(key, []).append(variant)
             texts = []
             for family in families:
-                if family in table:
+                if family in table and per_seed:
+                    texts.append(_cell(table[family][metric]))
+                elif family in table:
                     lo, hi = table[family][metric]["ci95"]
                     texts.append(f"{table[family][metric]['mean']:.1f} [{lo:.1f}, {hi:.1f}]")
                 else:
