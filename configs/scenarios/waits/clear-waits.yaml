@@ -1,7 +1,7 @@
 # clear-waits (the data ablation of issue 37, configs/sweeps/demonstrations.yaml): `clear` with
 # its oncoming traffic as it was before issue 35, the first oncoming vehicle meeting the ego after
 # 6-25 s, so the expert sometimes waits behind its lead for a single oncoming vehicle to pass
-# (collect_demos.py: 10.9 % of the plans of 40 episodes). Everything else is `clear`'s. Demos of
+# (collect_demos.py: 9.1 % of the plans of 1,000 episodes). Everything else is `clear`'s. Demos of
 # it, with `parked` and `stop-and-go`, teach the wait the default demonstrations never show.
 name: clear-waits
 role: demo
