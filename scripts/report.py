@@ -28,7 +28,7 @@ from rl_bridge.report.sweep import write_sweep_report
 from rl_bridge.sweep.tables import check_tables, write_tables
 
 
-def main() -> None:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -60,7 +60,11 @@ def main() -> None:
     parser.add_argument(
         "--gif-search", type=int, default=10, help="evaluation seeds searched for the GIF's seed"
     )
-    args = parser.parse_args()
+    return parser
+
+
+def main() -> None:
+    args = _parser().parse_args()
     if args.tables:
         _tables(args.tables, args.write)
         return
