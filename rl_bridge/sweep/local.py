@@ -93,6 +93,18 @@ def write_manifest(run: Run, restored: dict | None = None) -> None:
     (run.directory / "run.json").write_text(json.dumps(manifest, indent=2) + "\n")
 
 
+def restore_runs(runs: list[Run], ledger: Path) -> list[Run]:
+    """The runs the ledger holds a matching record of, each restored (its manifest written from
+    the record, as if it had run here)."""
+    restored = []
+    for run in runs:
+        entry = ledger_restore(run, ledger)
+        if entry is not None:
+            write_manifest(run, restored=entry)
+            restored.append(run)
+    return restored
+
+
 def _stage_times(stage: Stage) -> float | None:
     """The wall time of the session that finished a stage (shared stages: counted in every run
     that uses them; the sweep's own total counts each once); None if it ran outside the sweep."""
@@ -111,16 +123,13 @@ def run_sweep(
     save_config(cfg, root)
     timings = Timings(root / "timings.json")
     ledger = Path(cfg.ledger) if cfg.ledger else None
-    restored = set()
+    restored = restore_runs(runs, ledger) if ledger else []
+    for run in restored:
+        where = record_path(run, ledger)
+        log(f"[{runs.index(run) + 1}/{len(runs)}] {run.label}: restored from {where}")
+    todo = [run for run in runs if run not in restored]
     for i, run in enumerate(runs, 1):
-        entry = ledger_restore(run, ledger) if ledger else None
-        if entry is not None:
-            write_manifest(run, restored=entry)
-            restored.add(i)
-            log(f"[{i}/{len(runs)}] {run.label}: restored from {record_path(run, ledger)}")
-    todo = [run for i, run in enumerate(runs, 1) if i not in restored]
-    for i, run in enumerate(runs, 1):
-        if i in restored:
+        if run in restored:
             continue
         for stage in run.stages:
             if stage_done(stage.name, stage.cfg):

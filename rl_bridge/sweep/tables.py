@@ -25,8 +25,7 @@ from rl_bridge.config import load_config, save_config
 from rl_bridge.errors import UserError
 from rl_bridge.report.sweep import aggregate_runs, summary_table
 from rl_bridge.report.sweep_runs import load_runs
-from rl_bridge.sweep.ledger import restore
-from rl_bridge.sweep.local import write_manifest
+from rl_bridge.sweep.local import restore_runs
 from rl_bridge.sweep.plan import SweepConfig, plan_sweep
 
 MARKED = re.compile(
@@ -41,13 +40,7 @@ def ledger_table(config: str, ledger: str, metric: str) -> str:
     with tempfile.TemporaryDirectory() as scratch:
         sweep = load_config(SweepConfig, Path(config), [f"out={scratch}", f"stages={scratch}/s"])
         save_config(sweep, Path(scratch))  # the report orders variants as the config does
-        restored = 0
-        for run in plan_sweep(sweep):
-            entry = restore(run, Path(ledger))
-            if entry is not None:
-                write_manifest(run, restored=entry)
-                restored += 1
-        if not restored:
+        if not restore_runs(plan_sweep(sweep), Path(ledger)):
             raise UserError(f"{ledger}: no record matches a run of {config}")
         return summary_table(aggregate_runs(load_runs(scratch)), metric, per_seed=True)
 
