@@ -324,6 +324,26 @@ def test_marked_tables_are_checked_and_written_from_the_ledger(sweep, tmp_path, 
     assert "| il0, finetuned | 1 |" in check_tables(doc)
 
 
+def test_a_marked_difference_table_is_the_ledgers(sweep, tmp_path, monkeypatch):
+    """``vs=VARIANT:PLANNER`` marks the table of that planner's paired differences."""
+    from rl_bridge.report.differences import difference_table
+    from rl_bridge.sweep.tables import check_tables, write_tables
+
+    monkeypatch.chdir(ROOT)
+    out, _ = sweep
+    ledger = tmp_path / "ledger"
+    for run in plan_sweep(_cfg(out)):
+        ledger_record(run, ledger)
+    expected = difference_table(aggregate_runs(load_runs(out)), "il1:finetuned")
+    assert expected.splitlines()[0].startswith("| il1, finetuned minus | paired seeds | clear |")
+    doc = tmp_path / "results.md"
+    mark = f"<!-- sweep-table {TINY} {ledger} success_rate vs=il1:finetuned -->"
+    doc.write_text(f"{mark}\n<!-- /sweep-table -->\n")
+    assert check_tables(doc) != ""
+    write_tables(doc)
+    assert doc.read_text() == f"{mark}\n{expected}\n<!-- /sweep-table -->\n"
+
+
 @pytest.mark.parametrize(
     "path", sorted((ROOT / "configs" / "sweeps").glob("*.yaml")), ids=lambda p: p.stem
 )

@@ -36,7 +36,7 @@ HEADERS = {
 }
 
 
-def _cell_rng(*names: str) -> np.random.Generator:
+def cell_rng(*names: str) -> np.random.Generator:
     """A cell's own generator: its interval is the same whatever else the sweep holds."""
     return np.random.default_rng(zlib.crc32("/".join(names).encode()))
 
@@ -87,7 +87,7 @@ def aggregate_runs(runs: Sequence[RunResult]) -> dict:
                     ci = bootstrap_interval(
                         values,
                         episodes if metric in RATES else None,
-                        _cell_rng(variant, planner, family, metric),
+                        cell_rng(variant, planner, family, metric),
                     )
                     cell[metric] = {
                         "mean": float(np.mean(values)),
@@ -141,37 +141,41 @@ def sweep_table(agg: dict) -> str:
     return "\n".join(rows)
 
 
-def summary_table(agg: dict, metric: str = "success_rate", per_seed: bool = False) -> str:
-    """Markdown: one row per planner, one column per family, "mean [95 % CI]" of ``metric``
-    (and each seed's value, with ``per_seed``).
-
-    Variants that share a planner (the bridge variants' one imitation planner per seed) share
-    its evaluation files; they get one row naming them all."""
-    if metric not in HEADERS:
-        raise UserError(f"metric {metric!r}: allowed {', '.join(HEADERS)}")
-    families = _table_families(agg)
-    rows: dict[tuple, list[str]] = {}  # (planner, its evaluation files) -> variants
-    cells: dict[tuple, tuple[str, list[str], int]] = {}
+def planner_rows(agg: dict) -> list[tuple[list[str], str, dict, int]]:
+    """One row per planner of ``aggregate_runs``: (the variants that share it, the planner's
+    name, its {family: cell} table, its number of seeds). Variants that share a planner's
+    evaluation files (the bridge variants' one imitation planner per seed) share its row."""
+    rows: dict[tuple, tuple[list[str], str, dict, int]] = {}
     for variant, v in agg.items():
         for planner, table in v["planners"].items():
             key = (planner, tuple(v["sources"][planner]))
-            rows.setdefault(key, []).append(variant)
-            texts = []
-            for family in families:
-                if family in table and per_seed:
-                    texts.append(_cell(table[family][metric]))
-                elif family in table:
-                    lo, hi = table[family][metric]["ci95"]
-                    texts.append(f"{table[family][metric]['mean']:.1f} [{lo:.1f}, {hi:.1f}]")
-                else:
-                    texts.append("-")
-            cells[key] = (planner, texts, len(v["seeds"]))
+            if key in rows:
+                rows[key][0].append(variant)
+            else:
+                rows[key] = ([variant], planner, table, len(v["seeds"]))
+    return list(rows.values())
+
+
+def summary_table(agg: dict, metric: str = "success_rate", per_seed: bool = False) -> str:
+    """Markdown: one row per planner (``planner_rows``), one column per family, "mean [95 % CI]"
+    of ``metric`` (and each seed's value, with ``per_seed``)."""
+    if metric not in HEADERS:
+        raise UserError(f"metric {metric!r}: allowed {', '.join(HEADERS)}")
+    families = _table_families(agg)
     lines = [
         f"| planner | seeds | {' | '.join(families)} |",
         "|---" * (len(families) + 2) + "|",
     ]
-    for key, variants in rows.items():
-        planner, texts, n_seeds = cells[key]
+    for variants, planner, table, n_seeds in planner_rows(agg):
+        texts = []
+        for family in families:
+            if family in table and per_seed:
+                texts.append(_cell(table[family][metric]))
+            elif family in table:
+                lo, hi = table[family][metric]["ci95"]
+                texts.append(f"{table[family][metric]['mean']:.1f} [{lo:.1f}, {hi:.1f}]")
+            else:
+                texts.append("-")
         lines.append(f"| {' = '.join(variants)}, {planner} | {n_seeds} | {' | '.join(texts)} |")
     return "\n".join(lines)
 
