@@ -4,7 +4,7 @@
 # smaller budgets: 300 demonstration episodes per demo family (not 1,000), one cosine cycle of 15
 # pretraining epochs (the default: 14), 51,200 fine-tuning plans (not 64,000). Its imitation
 # planner fits its demonstrations and still fails `oncoming` and `abort`, which no demonstration
-# shows (README "The quickstart").
+# shows (docs/results.md, "The quickstart").
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:

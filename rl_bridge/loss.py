@@ -34,7 +34,8 @@ class PPOLossConfig:
     entropy_coef: float = param(0.01, "weight of the anchor distribution's entropy bonus", ge=0)
     # 0.3: with stop-and-go in the demonstrations the term keeps PPO from pulling out past a
     # standing column from too close; at 0.1 one seed in three rear-ended in 2.5 % of its
-    # stop-and-go episodes, at 0.3 none did, and at most 1 % of 200 others (README "Results")
+    # stop-and-go episodes, at 0.3 none did (first benchmark: docs/history.md); on this one the
+    # baselines sweep finds bridge-il0 ahead on stop-and-go (docs/results.md): not re-chosen yet
     il_coef: float = param(0.3, "lambda_IL: weight of the imitation loss on demonstrations", ge=0)
     normalize_advantage: bool = param(True, "z-score advantages within each minibatch")
 

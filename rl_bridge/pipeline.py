@@ -53,7 +53,7 @@ class PipelineConfig:
     collect: CollectConfig = field(default_factory=CollectConfig)
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
     # Off unless asked for: aggregation teaches the expert's aborts, which the paper's imitation
-    # planner lacks (README, "Imitation"), so the default compares RL with offline imitation.
+    # planner lacks (the paper's case study), so the default compares RL with offline imitation.
     dagger: DaggerConfig = field(default_factory=lambda: DaggerConfig(rounds=0))
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     eval: PipelineEvalConfig = field(default_factory=PipelineEvalConfig)

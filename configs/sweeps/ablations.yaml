@@ -1,4 +1,4 @@
-# The paper's ablations in closed loop (README "Ablations"; paper Tab. 3 and App. D): the
+# The paper's ablations in closed loop (docs/ablations.md; paper Tab. 3 and App. D): the
 # default pipeline with one planner choice changed per variant, 3 seeds, every planner evaluated
 # on 200 episodes per family.
 # - plan space: geometric path + target speed (default) vs temporal waypoints (10 every 0.25 s);
