@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from rl_bridge.errors import UserError
-from rl_bridge.report.sweep import DRAWS, HEADERS, RATES, cell_rng, planner_rows
+from rl_bridge.report.sweep import DRAWS, HEADERS, RATES, cell_rng, planner_rows, resampled
 
 
 def paired_difference(
@@ -27,18 +27,15 @@ def paired_difference(
     seeds = sorted(set(ref) & set(oth), key=int)
     if not seeds:
         return None
-    (a, na), (b, nb) = (np.array([side[s] for s in seeds]).T for side in (ref, oth))
     pick = rng.integers(0, len(seeds), size=(draws, len(seeds)))
-    if metric in RATES:
-        sa = 100.0 * rng.binomial(na[pick].astype(int), np.clip(a[pick] / 100, 0, 1)) / na[pick]
-        sb = 100.0 * rng.binomial(nb[pick].astype(int), np.clip(b[pick] / 100, 0, 1)) / nb[pick]
-    else:
-        sa, sb = a[pick], b[pick]
+    a, b = ([side[s][0] for s in seeds] for side in (ref, oth))
+    sa = resampled(a, _episodes(ref, seeds, metric), pick, rng)
+    sb = resampled(b, _episodes(oth, seeds, metric), pick, rng)
     lo, hi = np.percentile((sa - sb).mean(axis=1), [2.5, 97.5])
     return {
-        "mean": float(np.mean(a - b)),
+        "mean": float(np.mean(np.subtract(a, b))),
         "ci95": [float(lo), float(hi)],
-        "per_seed": {s: float(x - y) for s, x, y in zip(seeds, a, b, strict=True)},
+        "per_seed": {s: x - y for s, x, y in zip(seeds, a, b, strict=True)},
     }
 
 
@@ -47,6 +44,11 @@ def _by_seed(cell: dict, metric: str) -> dict[str, tuple[float, int]]:
     values = cell[metric]["per_seed"]
     episodes = cell["episodes_per_seed"]
     return {seed: (float(v), n) for (seed, v), n in zip(values.items(), episodes, strict=True)}
+
+
+def _episodes(side: dict, seeds: list[str], metric: str) -> list[int] | None:
+    """The seeds' episode counts for a rate (its episodes are resampled too), else None."""
+    return [side[s][1] for s in seeds] if metric in RATES else None
 
 
 def difference_table(agg: dict, reference: str, metric: str = "success_rate") -> str:

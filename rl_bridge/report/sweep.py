@@ -49,15 +49,24 @@ def bootstrap_interval(
 ) -> tuple[float, float]:
     """95 % percentile interval of the mean over seeds; ``values`` per seed, in % for a rate
     (with its ``episodes`` per seed: episodes are resampled too) or any mean (``None``)."""
-    v = np.asarray(values, dtype=np.float64)
-    pick = rng.integers(0, len(v), size=(draws, len(v)))
-    if episodes is None:
-        samples = v[pick]
-    else:
-        n = np.asarray(episodes)[pick]
-        samples = 100.0 * rng.binomial(n, np.clip(v[pick] / 100.0, 0.0, 1.0)) / n
-    lo, hi = np.percentile(samples.mean(axis=1), [2.5, 97.5])
+    pick = rng.integers(0, len(values), size=(draws, len(values)))
+    lo, hi = np.percentile(resampled(values, episodes, pick, rng).mean(axis=1), [2.5, 97.5])
     return float(lo), float(hi)
+
+
+def resampled(
+    values: Sequence[float],
+    episodes: Sequence[int] | None,
+    pick: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """(draws, seeds) values of the seeds drawn in ``pick``; for a rate (with its ``episodes``)
+    each drawn seed's episodes drawn again: k ~ Binomial(n, p_seed)."""
+    v = np.asarray(values, dtype=np.float64)
+    if episodes is None:
+        return v[pick]
+    n = np.asarray(episodes)[pick]
+    return 100.0 * rng.binomial(n, np.clip(v[pick] / 100.0, 0.0, 1.0)) / n
 
 
 def _families(runs: Sequence[RunResult]) -> list[str]:
