@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from sklearn.cluster import KMeans
 from torch import Tensor
 
 N_ANCHORS = 60
@@ -26,6 +25,10 @@ def fit_anchors(
     """
     if plans.ndim != 2 or plans.shape[0] < k:
         raise ValueError(f"k-means with k={k} needs at least {k} plans (N, D), got {plans.shape}")
+    # imported here: scikit-learn costs 1.5 s to import, and every evaluation and collector
+    # worker imports this module without clustering anything
+    from sklearn.cluster import KMeans
+
     km = KMeans(n_clusters=k, n_init=n_init, max_iter=max_iter, random_state=seed)
     km.fit(plans.detach().cpu().double().numpy())
     centres = km.cluster_centers_
