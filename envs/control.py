@@ -64,9 +64,9 @@ def lookahead_point(path: np.ndarray, distance: float) -> np.ndarray:
     A path with nothing ahead yields a point straight ahead (keep the current heading).
     """
     d = np.hypot(path[:, 0], path[:, 1])
-    ahead = (d >= distance) & (path[:, 0] > 0.0)
-    if ahead.any():
-        i = int(np.argmax(ahead))
+    ahead = np.flatnonzero((d >= distance) & (path[:, 0] > 0.0))
+    if ahead.size:
+        i = int(ahead[0])
         if i == 0:
             return path[0]
         p0, p1 = path[i - 1], path[i]
@@ -127,6 +127,11 @@ class PlanTracker:
         """The same command normalised to highway-env's ContinuousAction [-1, 1]^2 (float32)."""
         accel, steer = self.control(position, heading, speed, dt)
         cfg = self.config
+        # clamped before the cast, as np.clip after it would: +-1 are exact in float32
         return np.array(
-            [accel / cfg.accel_range, steer / cfg.steering_range], dtype=np.float32
-        ).clip(-1.0, 1.0)
+            [
+                _clamp(accel / cfg.accel_range, -1.0, 1.0),
+                _clamp(steer / cfg.steering_range, -1.0, 1.0),
+            ],
+            dtype=np.float32,
+        )

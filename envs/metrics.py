@@ -27,7 +27,7 @@ seconds, and the episode count.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -143,21 +143,22 @@ class EpisodeAccumulator:
         return 100.0 * self.speed_sum / (self.steps * self.speed_limit) if self.steps else 0.0
 
 
-def time_to_collision(ego: np.ndarray, others: np.ndarray, length: float, width: float) -> float:
+def time_to_collision(
+    ego: Sequence[float], others: Iterable[Sequence[float]], length: float, width: float
+) -> float:
     """Smallest TTC [s] to a vehicle ahead that overlaps the ego laterally and closes on it.
 
-    ego: (4,) world [x, y, vx, vy]; others: (M, 4) the same for the other vehicles (the road is
-    straight along +x). Returns TTC_CAP when no vehicle closes in.
+    ego: world [x, y, vx, ...]; others: one such row per other vehicle (the road is straight
+    along +x). Returns TTC_CAP when no vehicle closes in. Plain floats, not arrays: it runs at
+    every control step over a handful of vehicles, where numpy's cost per call dominates.
     """
-    if not len(others):
-        return TTC_CAP
-    dx = others[:, 0] - ego[0]
-    closing = ego[2] - others[:, 2]
-    mask = (np.abs(others[:, 1] - ego[1]) < width) & (dx > 0.0) & (closing > 1e-3)
-    if not mask.any():
-        return TTC_CAP
-    ttc = np.maximum(dx[mask] - length, 0.0) / closing[mask]
-    return float(min(ttc.min(), TTC_CAP))
+    x, y, vx = float(ego[0]), float(ego[1]), float(ego[2])
+    ttc = TTC_CAP
+    for row in others:
+        dx, closing = float(row[0]) - x, vx - float(row[2])
+        if abs(float(row[1]) - y) < width and dx > 0.0 and closing > 1e-3:
+            ttc = min(ttc, max(dx - length, 0.0) / closing)
+    return ttc
 
 
 @dataclass

@@ -27,7 +27,6 @@ import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.action import action_factory
 from highway_env.envs.common.observation import observation_factory
-from highway_env.road.road import Road
 from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
@@ -39,7 +38,7 @@ from envs.metrics import (
     time_to_collision,
 )
 from envs.observation import TokenObservation
-from envs.road import two_lane_road
+from envs.road import CheckedPairsRoad, two_lane_road
 from envs.scenario import (
     CENTRE_LINE_Y,
     EGO_LANE_Y,
@@ -141,7 +140,7 @@ class OvertakingEnv(AbstractEnv):
 
     def _make_road(self) -> None:
         net = two_lane_road(self.scenario.road_length, self.scenario.speed_limit)
-        self.road = Road(
+        self.road = CheckedPairsRoad(
             network=net, np_random=self.np_random, record_history=self.config["show_trajectories"]
         )
 
@@ -267,8 +266,9 @@ class OvertakingEnv(AbstractEnv):
         completed = x >= self.goal_x and not self._reached
         self._reached = self._reached or completed
 
-        ego_state, others = self.vehicle_states()
-        ttc = time_to_collision(ego_state[:4], others[:, :4], VEHICLE_LENGTH, VEHICLE_WIDTH)
+        others = [(v.position[0], v.position[1], v.velocity[0]) for v in self._others]
+        ego_row = (x, y, speed * np.cos(heading))  # vehicle_states' values, without its arrays
+        ttc = time_to_collision(ego_row, others, VEHICLE_LENGTH, VEHICLE_WIDTH)
         self._stats.update(dt, speed, accel, jerk, yaw_rate, self._in_oncoming, ttc)
         self._terms = {
             "progress": progress / 100.0,

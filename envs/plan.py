@@ -38,7 +38,11 @@ def world_to_ego(points: np.ndarray, origin: np.ndarray, heading: float) -> np.n
     """points: (..., 2) world [m] -> (..., 2) in the frame of a vehicle at origin (2,), heading."""
     c, s = np.cos(heading), np.sin(heading)
     d = points - origin
-    return np.stack([d[..., 0] * c + d[..., 1] * s, d[..., 0] * s - d[..., 1] * c], axis=-1)
+    x, y = d[..., 0], d[..., 1]
+    out = np.empty_like(d)  # filled in place: np.stack costs as much as the maths here
+    out[..., 0] = x * c + y * s
+    out[..., 1] = x * s - y * c
+    return out
 
 
 def ego_to_world(points: np.ndarray, origin: np.ndarray, heading: float) -> np.ndarray:

@@ -1,6 +1,7 @@
 """OvertakingEnv / PlanEnv: API checks, scenario configs, seeds, determinism, bad plans."""
 
 import functools
+import itertools
 import pickle
 import warnings
 
@@ -8,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from highway_env.road.road import Road
 from torchrl.envs.utils import check_env_specs
 
 import envs
@@ -142,3 +144,29 @@ def test_episode_seed_schedule_and_reset_info():
     assert first.tobytes() == again.tobytes()
     assert info["plans_nonfinite"] == 0 and info["route_completion"] == 0.0
     assert isinstance(env.unwrapped, OvertakingEnv)
+
+
+@pytest.mark.parametrize("family", ["abort", "stop-and-go"])
+def test_checked_pairs_road_matches_highway_env_collisions(family, monkeypatch):
+    """CheckedPairsRoad skips pairs and far-apart vehicles; every outcome stays highway-env's:
+    the expert's episodes and straight-ahead ones that end in a collision, step by step."""
+    straight = np.concatenate([np.stack([np.linspace(5, 50, 10), np.zeros(10)], 1).ravel(), [25]])
+
+    def trace() -> list:
+        env, expert, out = make_plan_env(family), Expert(), []
+        for seed, plan_with in itertools.product((3, 4), ("expert", "straight")):
+            obs, _ = env.reset(seed=seed)
+            done = False
+            while not done:
+                plan = expert(obs, env) if plan_with == "expert" else straight
+                obs, reward, terminated, truncated, info = env.step(plan)
+                done = terminated or truncated
+                ego = env.base.vehicle
+                out.append((obs.tobytes(), reward, *ego.position, ego.speed, ego.crashed))
+            out.append((info["collision_kind"], info["min_ttc"], info["elapsed"]))
+        return out
+
+    fast = trace()
+    monkeypatch.setattr("envs.overtaking.CheckedPairsRoad", Road)
+    assert trace() == fast
+    assert any(row[0] for row in fast if len(row) == 3)  # some episode did collide
