@@ -41,10 +41,11 @@ DEFAULT_FRAMES = 170_000  # frames of the default demonstrations (configs/collec
 
 
 def bench_evaluate(
-    episodes: int = 40, workers: int = 2, checkpoint: str | None = None
+    episodes: int = 200, workers: int = 2, checkpoint: str | None = None
 ) -> dict[str, float]:
     """Plans/s of a closed-loop evaluation on every family (``episodes`` each), worker start-up
-    and checkpoint loading included: what ``scripts/evaluate.py`` pays."""
+    and checkpoint loading included: what ``scripts/evaluate.py`` pays. 200 episodes, as every
+    sweep evaluates; at 40, the workers' start-up (imports, 7-10 s) was a fifth of the time."""
     with tempfile.TemporaryDirectory() as tmp:
         path = checkpoint or str(write_random_init(Path(tmp), PlannerConfig()))
         start = time.perf_counter()
