@@ -18,7 +18,8 @@
 # 6-35 min per variant (more with more anchors), fine-tuning 14-28 min (bridge) and 21-30 min
 # (full diffusion), evaluations 1.7-4.6 min: 3.2-4.1 h per seed, 10.9 h in all, resumable;
 # only=[variants] runs it in parts. On this benchmark (7 families), seed 2: 3.04 h by the
-# report's cost line (pretraining 6-23 min per variant, full diffusion's fine-tuning 9 min).
+# report's cost line (pretraining 6-23 min per variant, full diffusion's fine-tuning 9 min);
+# with 6 of seed 0's runs, 4.49 h.
 # ledger=docs/ledger/ablations records each finished run, and restores it from a clean clone
 # (the first benchmark's records: docs/ledger/first-benchmark-ablations, stale on this one).
 out: runs/sweeps/ablations
