@@ -45,7 +45,8 @@ def bench_evaluate(
 ) -> dict[str, float]:
     """Plans/s of a closed-loop evaluation on every family (``episodes`` each), worker start-up
     and checkpoint loading included: what ``scripts/evaluate.py`` pays. 200 episodes, as every
-    sweep evaluates; at 40, the workers' start-up (imports, 7-10 s) was a fifth of the time."""
+    sweep evaluates; at 40, the workers' start-up (6.5-11 s of imports each) was, by
+    estimate, a sixth to a fifth of runs of 42-64 s."""
     with tempfile.TemporaryDirectory() as tmp:
         path = checkpoint or str(write_random_init(Path(tmp), PlannerConfig()))
         start = time.perf_counter()
