@@ -8,8 +8,7 @@
 init: runs/pretrain/checkpoints/best.pt
 out: runs/finetune
 seed: 0
-threads: 1            # learner and collector workers; one thread is as fast as two at minibatch 64
-adapt_threads: false  # so a run's result depends on its config alone, not on the machine's load
+threads: 2            # the learner drops to 1 while that is faster (adapt_threads: another job on the CPU)
 actor:
   finetune_steps: 5   # the last 5 of 20 bridge steps; a frozen pretrained copy runs the rest
   anchor_temperature: 2.0
@@ -19,7 +18,7 @@ env:
 collector:
   workers: 2
   frames_per_batch: 640
-  total_frames: 96000  # seed 0's planner is repaired at about 77,000 (docs/results.md)
+  total_frames: 64000
 loss:
   il_coef: 0.3        # the imitation regulariser's weight (docs/history.md: 0.3 against 0.1)
 optim:

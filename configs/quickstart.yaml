@@ -19,7 +19,6 @@ dagger:
   rounds: 0           # off, as in the default pipeline (README, "The pipeline")
 finetune:
   threads: 2
-  adapt_threads: true  # a user may run it beside other work (docs/speed.md)
   collector:
     frames_per_batch: 640
     total_frames: 51200

@@ -85,7 +85,7 @@ class CollectorConfig:
     )
     workers: int = param(2, "collector workers (processes, or Ray actors), synchronous", ge=1)
     frames_per_batch: int = param(640, "planning steps per PPO iteration, all workers", ge=2)
-    total_frames: int = param(96_000, "planning steps of the whole run", ge=2)
+    total_frames: int = param(64_000, "planning steps of the whole run", ge=2)
     ray: RayConfig = field(default_factory=RayConfig)
 
 
