@@ -1,0 +1,27 @@
+# Fine-tuning recipes measured against issue 35's targets before one becomes the default (its
+# records: docs/ledger/recipe; docs/results.md, "Candidate fine-tuning recipes"). Changing the
+# default re-runs the fine-tuning rows of every sweep, so a candidate runs here first, from the
+# default demonstrations and imitation planners (the stages live with the baselines sweep's, so
+# each seed's collection and pretraining are shared with its `bridge` run).
+# - one-thread-96k: the learner and collector workers at one thread with no thread tuner, so a
+#   stage key means one result (two runs bit-identical, docs/results.md), and 96,000 plans:
+#   seed 0's imitation planner was repaired at about 77,000 in a run at 128,000.
+# - one-thread-96k-sg20: the same with stop-and-go at 0.2 of the mixture (oncoming and abort
+#   0.35 each, clear and parked 0.05), since one-thread-96k's seed 0 lost `stop-and-go` to
+#   pull-outs from a standing column.
+# Each seed costs about 17 min of fine-tuning alone (150 iterations of 4.6 s and 8 validations
+# of 36 s) and 2.5 min of evaluation, once its collection and pretraining exist. Run it in the
+# background; re-run to resume.
+out: runs/sweeps/recipe
+stages: runs/sweeps/baselines/stages
+pipeline: null  # the defaults
+variants:
+  one-thread-96k: [finetune.threads=1, finetune.adapt_threads=false,
+                   finetune.collector.total_frames=96000]
+  one-thread-96k-sg20: [finetune.threads=1, finetune.adapt_threads=false,
+                        finetune.collector.total_frames=96000,
+                        "finetune.env.weights=[0.35, 0.35, 0.05, 0.05, 0.2]"]
+seeds: [0, 1, 2]
+eval:
+  episodes: 200
+  families: [clear, parked, stop-and-go, abort, oncoming, abort-hard, oncoming-hard]
