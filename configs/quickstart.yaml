@@ -2,7 +2,8 @@
 # evaluation of expert / pretrained / fine-tuned on the demo and training families, 50 episodes
 # each. The same scenario definitions, pretraining and fine-tuning recipe as the default run, on
 # smaller budgets: 300 demonstration episodes per demo family (not 1,000), one cosine cycle of 15
-# pretraining epochs (the default: 14), 51,200 fine-tuning plans (not 64,000). Its imitation
+# pretraining epochs (the default: 14), 51,200 fine-tuning plans (not 96,000) on 2 threads with
+# the thread tuner (the default: 1 thread, no tuner; a user may run it beside other work). Its imitation
 # planner fits its demonstrations and still fails `oncoming` and `abort`, which no demonstration
 # shows (docs/results.md, "The quickstart").
 # Everything lands in `out`; running the command again resumes.
@@ -19,6 +20,7 @@ dagger:
   rounds: 0           # off, as in the default pipeline (README, "The pipeline")
 finetune:
   threads: 2
+  adapt_threads: true  # a user may run it beside other work (docs/speed.md)
   collector:
     frames_per_batch: 640
     total_frames: 51200

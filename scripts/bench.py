@@ -2,7 +2,7 @@
 
 python scripts/bench.py env --out bench.json        # env step: project vs stock observation
 python scripts/bench.py planner --out bench.json    # plan latency and throughput
-python scripts/bench.py evaluate --out bench.json   # closed-loop evaluation plans/s, 7 families
+python scripts/bench.py evaluate --out bench.json   # closed-loop evaluation plans/s, every family
 python scripts/bench.py pretrain --out bench.json   # update per planner variant, default epoch
 python scripts/bench.py contention --out bench.json # pretraining, fine-tuning beside a busy core
 python scripts/bench.py finetune --out bench.json   # collection vs learner seconds per iteration

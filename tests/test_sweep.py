@@ -107,7 +107,8 @@ def test_every_run_has_a_manifest_and_the_aggregate_matches_it(sweep):
                 results = json.loads(Path(path).read_text())["results"]
                 for family, summary in results.items():
                     cell = v["planners"][planner][family]
-                    assert cell["success_rate"]["per_seed"][str(seed)] == summary["success_rate"]
+                    for metric in ("success_rate", "rear_end_rate", "head_on_rate"):
+                        assert cell[metric]["per_seed"][str(seed)] == summary[metric]
                     assert cell["episodes_per_seed"] == [2, 2]
         cell = v["planners"]["finetuned"]["clear"]["driving_score"]
         assert cell["mean"] == pytest.approx(np.mean(list(cell["per_seed"].values())))

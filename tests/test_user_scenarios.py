@@ -55,10 +55,11 @@ def _write(directory: Path, name: str, text: str) -> Path:
 
 def test_the_built_in_families_are_discovered_in_role_order():
     assert FAMILIES == (
-        "clear", "parked", "stop-and-go", "abort", "oncoming", "abort-hard", "oncoming-hard"
+        "clear", "parked", "stop-and-go", "abort", "abort-wide", "oncoming", "abort-hard",
+        "oncoming-hard",
     )  # fmt: skip
     roles = [load_scenario(f).role for f in FAMILIES]
-    assert roles == ["demo", "demo", "demo", "train", "train", "held_out", "held_out"]
+    assert roles == ["demo"] * 3 + ["train"] * 3 + ["held_out"] * 2
 
 
 def test_discovery_lists_any_yaml_by_role_then_name(tmp_path):

@@ -1,13 +1,14 @@
 # The baselines sweep (issue 37; its records: docs/ledger/baselines): the default pipeline
 # (configs/collect.yaml, pretrain.yaml, finetune.yaml: 1,000 demonstration episodes of each of
-# clear, parked and stop-and-go, 14 pretraining epochs, 64,000 fine-tuning plans), 4 fine-tuning
+# clear, parked and stop-and-go, 14 pretraining epochs, 96,000 fine-tuning plans), 4 fine-tuning
 # variants x 3 seeds, every planner evaluated on 200 episodes of every family. Each seed's
 # demonstrations and imitation planner are shared by the two bridge variants; the Gaussian ones
 # use the same demonstrations (BC, IL term) but not the planner, and gaussian-bc's
 # behaviour-cloned start (checkpoints/bc.pt) is evaluated as its own planner, "bc".
-# Costs by the sweep's stage timers (seeds 0-1, docs/results.md): collection 230-235 s, a default
-# pretraining 712 s alone, bridge fine-tuning 460-543 s, Gaussian 267-382 s, DAgger 923-1,145 s,
-# a 7-family 200-episode evaluation 30-150 s. docs/history.md's baselines tables are this
+# Costs by the sweep's stage timers (docs/results.md): collection 230-235 s, a default
+# pretraining 712 s alone, bridge fine-tuning 955-1,000 s alone (96,000 plans; 460-543 s at the
+# first default's 64,000 on two threads), Gaussian 267-382 s (first default), DAgger 923-1,145 s,
+# a 7-family 200-episode evaluation 30-170 s. docs/history.md's baselines tables are this
 # sweep on the first benchmark's defaults (about 4 h). `dagger` is the imitation-side answer:
 # DAgger from each seed's imitation planner on the families fine-tuning trains on, the expert's
 # waits and aborts kept (dagger.reactions), 3 rounds of 100 episodes per family, 4 epochs each;

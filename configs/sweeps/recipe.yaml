@@ -9,18 +9,22 @@
 # - one-thread-96k-sg20: the same with stop-and-go at 0.2 of the mixture (oncoming and abort
 #   0.35 each, clear and parked 0.05), since one-thread-96k's seed 0 lost `stop-and-go` to
 #   pull-outs from a standing column.
-# Each seed costs about 17 min of fine-tuning alone (150 iterations of 4.6 s and 8 validations
-# of 36 s) and 2.5 min of evaluation, once its collection and pretraining exist. Run it in the
-# background; re-run to resume.
+# - one-thread-96k-sg20-wide: sg20 with `abort` replaced by abort-wide (the ego's start
+#   spread over pull-outs of 1.5-3.5 m and headings of 0-0.1 rad), since sg20's planners fail
+#   abort-hard by its start heading, which `abort` never shows.
+# Each seed costs about 17 min of fine-tuning alone (971-1,000 s: 150 iterations of 4.6 s and 8
+# validations of 36 s) and two evaluations (86-95 s imitation, 163-170 s fine-tuned, alone), once
+# its collection and pretraining exist. Run it in the background; re-run to resume.
 out: runs/sweeps/recipe
 stages: runs/sweeps/baselines/stages
 pipeline: null  # the defaults
+overrides: [finetune.threads=1, finetune.adapt_threads=false, finetune.collector.total_frames=96000]
 variants:
-  one-thread-96k: [finetune.threads=1, finetune.adapt_threads=false,
-                   finetune.collector.total_frames=96000]
-  one-thread-96k-sg20: [finetune.threads=1, finetune.adapt_threads=false,
-                        finetune.collector.total_frames=96000,
+  one-thread-96k: ["finetune.env.families=[oncoming, abort, clear, parked, stop-and-go]",
+                   "finetune.env.weights=[0.4, 0.4, 0.07, 0.07, 0.06]"]
+  one-thread-96k-sg20: ["finetune.env.families=[oncoming, abort, clear, parked, stop-and-go]",
                         "finetune.env.weights=[0.35, 0.35, 0.05, 0.05, 0.2]"]
+  one-thread-96k-sg20-wide: []  # the default since 2026-12-22
 seeds: [0, 1, 2]
 eval:
   episodes: 200

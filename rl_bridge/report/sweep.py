@@ -26,12 +26,16 @@ from envs import FAMILIES
 from rl_bridge.errors import UserError
 from rl_bridge.report.sweep_runs import RunResult, load_runs
 
-RATES = ("success_rate", "collision_rate")  # episode fractions [%]: two-level bootstrap
+# episode fractions [%]: two-level bootstrap; the collisions by kind are what issue 35's
+# targets bound (rear-end and head-on, each at most 1 %)
+RATES = ("success_rate", "collision_rate", "rear_end_rate", "head_on_rate")
 MEANS = ("driving_score",)  # per-episode means: seeds-only bootstrap
 DRAWS = 10_000
 HEADERS = {
     "success_rate": "success [%]",
     "collision_rate": "collision [%]",
+    "rear_end_rate": "rear-end [%]",
+    "head_on_rate": "head-on [%]",
     "driving_score": "driving score",
 }
 

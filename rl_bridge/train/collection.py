@@ -48,11 +48,14 @@ class CollectorError(UserError):
 
 @dataclass
 class TrainEnvConfig:
+    # abort-wide, not abort: its starts cover every stage of a pull-out (abort's among them);
+    # stop-and-go at 0.2 keeps a PPO run from pulling out of a standing column too close
+    # (docs/training.md, "How the fine-tuning recipe was chosen")
     families: list[str] = param(
-        ["oncoming", "abort", "clear", "parked", "stop-and-go"],
+        ["oncoming", "abort-wide", "clear", "parked", "stop-and-go"],
         "training families, names or YAML paths (no held_out)",
     )
-    weights: list[float] = param([0.4, 0.4, 0.07, 0.07, 0.06], "share of episodes of each family")
+    weights: list[float] = param([0.35, 0.35, 0.05, 0.05, 0.2], "share of episodes of each family")
     reward: dict[str, float] = param(
         {}, "reward weights overriding every training family's (env.reward.collision=-20)"
     )
@@ -85,7 +88,7 @@ class CollectorConfig:
     )
     workers: int = param(2, "collector workers (processes, or Ray actors), synchronous", ge=1)
     frames_per_batch: int = param(640, "planning steps per PPO iteration, all workers", ge=2)
-    total_frames: int = param(64_000, "planning steps of the whole run", ge=2)
+    total_frames: int = param(96_000, "planning steps of the whole run", ge=2)
     ray: RayConfig = field(default_factory=RayConfig)
 
 

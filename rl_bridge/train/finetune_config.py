@@ -43,13 +43,13 @@ class FinetuneConfig:
     out: str = param("runs/finetune", "run directory")
     seed: int = param(0, "seed of the run; worker w uses seed + w")
     threads: int = param(
-        2,
-        "torch threads of the learner process: its update runs while the collector workers "
-        "wait, so 2 uses both cores of a 2-core CPU",
+        1,
+        "torch threads of the learner process and of each collector worker: at minibatch 64 "
+        "one thread updates as fast as two here (docs/speed.md)",
         ge=1,
     )
     adapt_threads: bool = param(
-        True,
+        False,
         "run learner updates at one thread while that is faster (another process keeps a core "
         "busy); false keeps `threads`, bit-reproducible whatever the machine's load",
     )

@@ -1,5 +1,5 @@
-# oncoming-dense (a probe, not a built-in family; docs/results.md "Why issue 35's targets are not
-# met yet"): `oncoming` with a closer lead (60-80 m) and a longer platoon, 3-5 vehicles 40-100 m
+# oncoming-dense (a probe, not a built-in family; docs/results.md "What held the first default
+# back"): `oncoming` with a closer lead (60-80 m) and a longer platoon, 3-5 vehicles 40-100 m
 # apart, to ask whether an imitation planner passes `oncoming` by luck of timing or by waiting.
 name: oncoming-dense
 role: train

@@ -1,5 +1,5 @@
-# oncoming-long (a probe, not a built-in family; docs/results.md "Why issue 35's targets are not
-# met yet"): `oncoming` with 3-4 vehicles 80-160 m apart, gaps that look open to a planner that
+# oncoming-long (a probe, not a built-in family; docs/results.md "What held the first default
+# back"): `oncoming` with 3-4 vehicles 80-160 m apart, gaps that look open to a planner that
 # holds back only while an oncoming vehicle is near, and are still too short for an overtake.
 name: oncoming-long
 role: train
