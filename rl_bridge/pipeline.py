@@ -29,6 +29,7 @@ from rl_bridge.dagger import DaggerConfig, check_families, dagger, final_checkpo
 from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner, check_anchor_rank, load_actor
 from rl_bridge.families import load_families
+from rl_bridge.policies import POLICIES
 from rl_bridge.report import build_report, load_result
 from rl_bridge.train.finetune import FinetuneConfig, check_config, finetune
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
@@ -76,8 +77,15 @@ def stage_configs(
         out=str(run / "dagger"),
     )
     imitation = final_checkpoint(agg.out) if agg.rounds else Path(agg.init)
-    ft = replace(cfg.finetune, init=str(imitation), data=collect.out, out=str(run / "finetune"))
+    init = str(imitation) if starts_from_imitation(cfg.finetune) else None
+    ft = replace(cfg.finetune, init=init, data=collect.out, out=str(run / "finetune"))
     return collect, pre, agg, ft
+
+
+def starts_from_imitation(ft: FinetuneConfig) -> bool:
+    """Whether fine-tuning starts from the imitation planner: a Gaussian baseline does not, so
+    its pipeline collects demonstrations and fine-tunes, without pretraining or aggregation."""
+    return POLICIES[ft.policy].starts_from_imitation
 
 
 @contextmanager
@@ -172,11 +180,14 @@ def run_stage(
 def training_stages(
     cfg: PipelineConfig, stages: tuple
 ) -> list[tuple[str, CollectConfig | PretrainConfig | DaggerConfig | FinetuneConfig]]:
-    """(name, config) of the stages to run, in order; aggregation only with rounds."""
+    """(name, config) of the stages to run, in order; aggregation only with rounds, and
+    neither pretraining nor aggregation for a policy that does not start from imitation."""
     collect, pre, agg, ft = stages
-    out = [("collect", collect), ("pretrain", pre)]
-    if agg.rounds:
-        out.append(("dagger", agg))
+    out = [("collect", collect)]
+    if starts_from_imitation(ft):
+        out.append(("pretrain", pre))
+        if agg.rounds:
+            out.append(("dagger", agg))
     return [*out, ("finetune", ft)]
 
 
@@ -205,6 +216,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     eval_dir = run / "eval"
     finetuned = str(Path(ft_cfg.out) / "checkpoints" / "best.pt")
     planners = {"expert": "expert", "pretrained": ft_cfg.init, "finetuned": finetuned}
+    if ft_cfg.init is None:  # a Gaussian baseline: no imitation planner
+        del planners["pretrained"]
     results = {
         name: evaluate_planner(spec, cfg.eval, eval_dir / f"{name}.json")
         for name, spec in planners.items()
@@ -215,7 +228,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     report = build_report(
         run / "report",
         [load_result(eval_dir / f"{name}.json") for name in planners],
-        runs=[pre_cfg.out, ft_cfg.out],
+        runs=[pre_cfg.out, ft_cfg.out] if ft_cfg.init is not None else [ft_cfg.out],
         gif_family=cfg.gif_family,
     )
     timings["report"] = time.monotonic() - timings["report"]

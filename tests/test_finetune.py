@@ -3,10 +3,13 @@ planner's optimiser groups."""
 
 from __future__ import annotations
 
+import pytest
 import torch
 
+from rl_bridge.errors import ConfigError
 from rl_bridge.policies.bridge import actor_optimizer
 from rl_bridge.policy import BridgePlanner, PlannerConfig
+from rl_bridge.train.finetune import FinetuneConfig, check_config
 from rl_bridge.train.validation import selection_score
 from rl_bridge.trajectory import Normalizer
 
@@ -32,3 +35,9 @@ def test_classifier_has_its_own_learning_rate():
     assert len(rest["params"]) + len(classifier["params"]) == n_params
     same = actor_optimizer(planner, 3e-5, None)
     assert [g["lr"] for g in same.param_groups] == [3e-5, 3e-5]
+
+
+def test_only_the_gaussian_starts_without_a_pretrained_checkpoint():
+    with pytest.raises(ConfigError, match="config key 'init': policy 'bridge'"):
+        check_config(FinetuneConfig(init=None))
+    check_config(FinetuneConfig(init=None, policy="gaussian"))

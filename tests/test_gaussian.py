@@ -17,6 +17,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from rl_bridge import keys
 from rl_bridge.actor import ValueNet
 from rl_bridge.checkpoint import load_checkpoint
+from rl_bridge.config import to_dict
 from rl_bridge.evaluate import CheckpointPlanner, load_actor
 from rl_bridge.gaussian import (
     GaussianConfig,
@@ -129,3 +130,12 @@ def test_a_gaussian_run_trains_evaluates_and_resumes(pretrained, tmp_path):
     result = _run("evaluate.py", "--checkpoint", str(tmp_path / "g" / "checkpoints" / "best.pt"),
                   "--scenarios", "clear", "--episodes", "1", "--no-report")  # fmt: skip
     assert "| clear |" in result.stdout
+    # without a pretrained checkpoint (a sweep's Gaussian skips pretraining): the default
+    # encoder architecture, the demonstrations from `data`
+    _run("finetune_rl.py", *args, "init=null", f"out={tmp_path / 'n'}", "collector.total_frames=32")
+    alone = load_checkpoint(tmp_path / "n" / "checkpoints" / "last.pt")
+    assert alone.extra["net_config"] == to_dict(NetConfig())
+    assert (
+        load_checkpoint(tmp_path / "g" / "checkpoints" / "last.pt").extra["net_config"]
+        != (alone.extra["net_config"])
+    )  # the tiny init's

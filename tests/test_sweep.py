@@ -245,7 +245,8 @@ def test_an_edited_scenario_file_makes_the_stages_that_read_it_new(tmp_path):
 
 def test_a_run_that_clones_first_evaluates_its_cloned_start(tmp_path):
     """A Gaussian run warm-started by behaviour cloning is evaluated twice, its bc.pt beside its
-    fine-tuned planner; one from scratch, and the bridge, once."""
+    fine-tuned planner; one from scratch, and the bridge, once. Neither Gaussian waits for a
+    pretraining it does not use: its fine-tuning hangs on the demonstrations alone."""
     variants = {
         "bc": ["finetune.policy=gaussian", "finetune.gaussian.bc_epochs=2"],
         "scratch": ["finetune.policy=gaussian"],
@@ -256,6 +257,21 @@ def test_a_run_that_clones_first_evaluates_its_cloned_start(tmp_path):
     assert evals["bc"]["bc"][0].endswith("checkpoints/bc.pt")
     assert set(evals["scratch"]) == {"finetuned"}
     assert set(evals["il1"]) == {"pretrained", "finetuned"}
+    stages = {r.variant: {s.name: s for s in r.stages} for r in runs}
+    assert list(stages["scratch"]) == ["collect", "finetune"]
+    assert list(stages["il1"]) == ["collect", "pretrain", "finetune"]
+    scratch, bridge = stages["scratch"]["finetune"], stages["il1"]["finetune"]
+    assert scratch.cfg.init is None and bridge.cfg.init.endswith("best.pt")
+    assert stages["bc"]["collect"].key == stages["il1"]["collect"].key
+    cfg = _cfg(tmp_path)
+    edited = replace(cfg, overrides=[*cfg.overrides, "pretrain.optim.lr=1e-4"])
+    edited = {
+        r.variant: r
+        for r in plan_sweep(replace(edited, variants=variants | {"il1": []}, seeds=[0]))
+    }
+    for variant in variants:  # a pretraining change leaves the Gaussians' runs as they are
+        assert edited[variant].stages[-1].key == stages[variant]["finetune"].key
+    assert edited["il1"].stages[-1].key != bridge.key
 
 
 class StageRanError(Exception):

@@ -50,7 +50,7 @@ class KitSettings:
 class Init:
     """The pretrained checkpoint a kit starts from: path, planner config, weights and dataset."""
 
-    path: str
+    path: str | None
     planner_cfg: PlannerConfig
     state: dict[str, torch.Tensor]
     data: str | None
@@ -64,6 +64,11 @@ class Init:
             raise CheckpointError(f"checkpoint {path} has no planner config") from None
         check_observation_layout(planner_cfg.net, path)
         return cls(path, planner_cfg, ckpt.model, ckpt.config.get("data"))
+
+    @classmethod
+    def none(cls) -> Init:
+        """No checkpoint (``init: null``): the default planner's architecture, no weights."""
+        return cls(None, PlannerConfig(), {}, None)
 
 
 @dataclass

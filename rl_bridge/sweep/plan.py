@@ -166,15 +166,16 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
         )
         imitation = final_checkpoint(agg.out)
     ft = pipe.finetune
+    policy = POLICIES[ft.policy]
+    if not policy.starts_from_imitation:  # a Gaussian baseline: the demonstrations only
+        imitation, k_imitation = None, k_collect
+    ft = replace(ft, init=None if imitation is None else str(imitation))
     k_ft = _stage_key(ft, k_imitation)
-    ft = replace(ft, init=str(imitation), data=collect.out, out=str(store / "finetune" / k_ft))
+    ft = replace(ft, data=collect.out, out=str(store / "finetune" / k_ft))
+    keys = {"collect": k_collect, "pretrain": k_pre, "dagger": k_imitation, "finetune": k_ft}
     stages = [
-        Stage(name, key, stage_cfg)
-        for (name, stage_cfg), key in zip(
-            training_stages(pipe, (collect, pre, agg, ft)),
-            [k_collect, k_pre, *([k_imitation] if agg.rounds else []), k_ft],
-            strict=True,
-        )
+        Stage(name, keys[name], stage_cfg)
+        for name, stage_cfg in training_stages(pipe, (collect, pre, agg, ft))
     ]
     rank = pipe.eval.anchor_rank
     eval_cfg = cfg.eval if rank == 1 else replace(cfg.eval, anchor_rank=rank)
@@ -184,8 +185,7 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
         "pretrained": (str(imitation), store / "eval" / f"{k_imitation}-{k_eval}.json"),
         "finetuned": (str(finetuned), store / "eval" / f"{k_ft}-{k_eval}.json"),
     }
-    policy = POLICIES[ft.policy]
-    if not policy.starts_from_imitation:  # a Gaussian baseline
+    if imitation is None:
         del evals["pretrained"]
     if policy.clones_first(ft):  # its behaviour-cloned start, evaluated as its own planner
         evals["bc"] = (str(bc_checkpoint(ft.out)), store / "eval" / f"{k_ft}-bc-{k_eval}.json")

@@ -46,6 +46,11 @@ from rl_bridge.train.validation import (
 
 
 def check_config(cfg: FinetuneConfig) -> None:
+    if cfg.init is None and POLICIES[cfg.policy].starts_from_imitation:
+        raise ConfigError(
+            f"config key 'init': policy {cfg.policy!r} fine-tunes a pretrained checkpoint; "
+            "set init=PATH (only the Gaussian starts without one)"
+        )
     train = load_families(cfg.env.families, "env.families", roles=TRAINABLE)
     load_families(cfg.eval.families, "eval.families")
     try:
@@ -89,7 +94,8 @@ def build_policy(cfg: FinetuneConfig, device: torch.device, resume: bool = False
         cfg.optim.lr_classifier,
         cfg.optim.demo_batch,
     )
-    return POLICIES[cfg.policy].build_kit(settings, Init.load(cfg.init), device, resume)
+    init = Init.load(cfg.init) if cfg.init is not None else Init.none()
+    return POLICIES[cfg.policy].build_kit(settings, init, device, resume)
 
 
 def build_learner(cfg: FinetuneConfig, device: torch.device, resume: bool = False) -> Learner:

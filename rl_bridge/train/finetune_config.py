@@ -38,7 +38,11 @@ class OptimConfig:
 
 @dataclass
 class FinetuneConfig:
-    init: str = param("runs/pretrain/checkpoints/best.pt", "pretrained checkpoint to start from")
+    init: str | None = param(
+        "runs/pretrain/checkpoints/best.pt",
+        "pretrained checkpoint to start from; the Gaussian may leave it null (the default "
+        "encoder architecture, and `data` for its demonstrations)",
+    )
     data: str | None = param(None, "demonstrations for the IL term (default: init's dataset)")
     out: str = param("runs/finetune", "run directory")
     seed: int = param(0, "seed of the run; worker w uses seed + w")
@@ -62,7 +66,8 @@ class FinetuneConfig:
     policy: str = param(
         "bridge",
         "the policy PPO trains: the pretrained bridge planner, or the Gaussian baseline "
-        "(init's encoder architecture, new weights; rl_bridge/gaussian.py)",
+        "(init's encoder architecture, or the default one without init; new weights; "
+        "rl_bridge/gaussian.py)",
         choices=list(POLICIES),
     )
     actor: ActorConfig = field(default_factory=ActorConfig)
