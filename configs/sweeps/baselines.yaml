@@ -3,7 +3,7 @@
 # clear, parked and stop-and-go, 14 pretraining epochs, 96,000 fine-tuning plans), 4 fine-tuning
 # variants x 3 seeds, every planner evaluated on 200 episodes of every family. Each seed's
 # demonstrations and imitation planner are shared by the two bridge variants; the Gaussian ones
-# use the same demonstrations (BC, IL term) but not the planner, and gaussian-bc's
+# use the same demonstrations (BC, IL term) but no pretraining, and gaussian-bc's
 # behaviour-cloned start (checkpoints/bc.pt) is evaluated as its own planner, "bc".
 # Costs by the sweep's stage timers (docs/results.md): collection 230-235 s, a default
 # pretraining 712 s alone, bridge fine-tuning 955-1,000 s alone (96,000 plans; 460-543 s at the
