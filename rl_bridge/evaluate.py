@@ -51,8 +51,11 @@ def check_anchor_rank(actor: torch.nn.Module, rank: int, path: str | Path) -> No
 
 
 # Rows per planner call in evaluation: the pool of envs/rollout.py (64) plans in one call, at
-# about 1.1 ms a plan on one thread (16 rows: 2.0 ms, 1 row: 15 ms).
+# about 0.9 ms a plan on one thread (more rows are no cheaper; 16 rows: 1.1 ms, 4 rows: 2.5 ms).
 PLAN_CHUNK = 64
+# A CPU matmul rounds a row alike in every call of at least 4 rows, but calls of 1-3 rows take
+# other kernels (1e-7 apart): smaller calls are padded to this.
+MIN_ROWS = 4
 
 
 class CheckpointPlanner:
@@ -74,18 +77,24 @@ class CheckpointPlanner:
 
     @torch.no_grad()
     def plan_batch(self, obs: np.ndarray) -> np.ndarray:
-        """obs (n, 11, 9) -> plans (n, 21), in chunks of PLAN_CHUNK rows, the last one padded.
+        """obs (n, 11, 9) -> plans (n, 21), in chunks of at most PLAN_CHUNK rows, a chunk of
+        fewer than MIN_ROWS padded.
 
-        A CPU matmul rounds a row differently with the number of rows beside it, so a plan
-        would depend on which episodes happen to run with it; at a fixed chunk size it does
-        not (tests/test_rollout.py), and an evaluation's results do not depend on its workers,
-        its pool or the order in which episodes end.
+        A CPU matmul rounds a row differently in a call of 1-3 rows than in a larger one, so
+        unpadded, a plan would depend on how many episodes happen to run with it; with at
+        least MIN_ROWS it does not (tests/test_env_rollout.py checks every call size up to a
+        chunk and more), and an evaluation's results do not depend on its workers, its pool or
+        the order in which episodes end. Until 2026-12-22 every call was padded to 64 rows,
+        which a pool's last plans paid as a full call each: the same plans, bit for bit.
         """
+        chunks = torch.as_tensor(np.ascontiguousarray(obs)).float().split(PLAN_CHUNK)
+        return torch.cat([self._plan_padded(chunk) for chunk in chunks]).numpy()
+
+    def _plan_padded(self, obs: torch.Tensor) -> torch.Tensor:
         n = len(obs)
-        rows = -(-n // PLAN_CHUNK) * PLAN_CHUNK
-        padded = torch.as_tensor(np.concatenate([obs, np.repeat(obs[-1:], rows - n, 0)]))
-        plans = [self._plan(chunk) for chunk in padded.float().split(PLAN_CHUNK)]
-        return torch.cat(plans)[:n].numpy()
+        if n >= MIN_ROWS:
+            return self._plan(obs)
+        return self._plan(torch.cat([obs, obs[-1:].expand(MIN_ROWS - n, *obs.shape[1:])]))[:n]
 
     def _plan(self, obs: torch.Tensor) -> torch.Tensor:
         if self.anchor_rank == 1:
