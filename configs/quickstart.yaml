@@ -3,9 +3,10 @@
 # each. The same scenario definitions, pretraining and fine-tuning recipe as the default run, on
 # smaller budgets: 300 demonstration episodes per demo family (not 1,000), one cosine cycle of 15
 # pretraining epochs (the default: 14), 51,200 fine-tuning plans (not 96,000) on 2 threads with
-# the thread tuner (the default: 1 thread, no tuner; a user may run it beside other work). Its imitation
-# planner fits its demonstrations and still fails `oncoming` and `abort`, which no demonstration
-# shows (docs/results.md, "The quickstart").
+# the thread tuner (the default: 1 thread, no tuner; a user may run it beside other work). 13.4 min
+# alone with set-up (2026-12-22). Its imitation planner fails `oncoming` and `abort`, which no
+# demonstration shows; it fits `clear` and `parked` but not always `stop-and-go` (86-96 %), and
+# its fine-tuning does not repair them yet (docs/results.md, "The quickstart").
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:
