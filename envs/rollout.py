@@ -145,7 +145,7 @@ def run_lockstep(
     """
     free: dict[tuple[str, bool], list[PlanEnv]] = {}
     # each family's YAML read once: a pool builds up to POOL envs per family, and reading
-    # and checking the scenario was 97 % of an env's making (59 ms of 61)
+    # and checking the scenario was 97 % of an env's making under cProfile (59 ms of 61)
     scenarios = {family: load_scenario(family) for family in {task[0] for task in tasks}}
     results: list[EpisodeMetrics | None] = [None] * len(tasks)
     running: dict[int, tuple[PlanEnv, np.ndarray]] = {}  # task index -> its env, last obs

@@ -216,8 +216,10 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     eval_dir = run / "eval"
     finetuned = str(Path(ft_cfg.out) / "checkpoints" / "best.pt")
     planners = {"expert": "expert", "pretrained": ft_cfg.init, "finetuned": finetuned}
-    if ft_cfg.init is None:  # a Gaussian baseline: no imitation planner
+    runs = [pre_cfg.out, ft_cfg.out]
+    if not starts_from_imitation(ft_cfg):  # a Gaussian baseline: no imitation planner
         del planners["pretrained"]
+        runs = [ft_cfg.out]
     results = {
         name: evaluate_planner(spec, cfg.eval, eval_dir / f"{name}.json")
         for name, spec in planners.items()
@@ -228,7 +230,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict[str, dict]:
     report = build_report(
         run / "report",
         [load_result(eval_dir / f"{name}.json") for name in planners],
-        runs=[pre_cfg.out, ft_cfg.out] if ft_cfg.init is not None else [ft_cfg.out],
+        runs=runs,
         gif_family=cfg.gif_family,
     )
     timings["report"] = time.monotonic() - timings["report"]

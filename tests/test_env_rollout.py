@@ -43,7 +43,6 @@ def test_pooled_evaluation_plans_each_episode_as_if_it_ran_alone(tmp_path, monke
     together = planner.plan_batch(obs)
     for n in range(1, PLAN_CHUNK + 7):  # every call size a pool makes, and past a chunk
         assert np.array_equal(planner.plan_batch(obs[:n]), together[:n]), n
-    assert np.array_equal(planner.plan_batch(obs[:5]), together[:5])
     assert np.array_equal(planner.plan_batch(obs[PLAN_CHUNK:][::-1]), together[PLAN_CHUNK:][::-1])
     assert np.array_equal(planner(obs[3]), together[3])
 

@@ -19,6 +19,7 @@ from rl_bridge.pipeline import (
     PipelineEvalConfig,
     check_stages,
     stage_configs,
+    starts_from_imitation,
     training_stages,
 )
 from rl_bridge.policies import POLICIES
@@ -166,12 +167,11 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
         )
         imitation = final_checkpoint(agg.out)
     ft = pipe.finetune
-    policy = POLICIES[ft.policy]
-    if not policy.starts_from_imitation:  # a Gaussian baseline: the demonstrations only
+    if not starts_from_imitation(ft):  # a Gaussian baseline: the demonstrations only
         imitation, k_imitation = None, k_collect
-    ft = replace(ft, init=None if imitation is None else str(imitation))
     k_ft = _stage_key(ft, k_imitation)
-    ft = replace(ft, data=collect.out, out=str(store / "finetune" / k_ft))
+    init = None if imitation is None else str(imitation)
+    ft = replace(ft, init=init, data=collect.out, out=str(store / "finetune" / k_ft))
     keys = {"collect": k_collect, "pretrain": k_pre, "dagger": k_imitation, "finetune": k_ft}
     stages = [
         Stage(name, keys[name], stage_cfg)
@@ -187,7 +187,7 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
     }
     if imitation is None:
         del evals["pretrained"]
-    if policy.clones_first(ft):  # its behaviour-cloned start, evaluated as its own planner
+    if POLICIES[ft.policy].clones_first(ft):  # its cloned start, evaluated as its own planner
         evals["bc"] = (str(bc_checkpoint(ft.out)), store / "eval" / f"{k_ft}-bc-{k_eval}.json")
     if variant in cfg.imitation_only:
         stages = [s for s in stages if s.name != "finetune"]
