@@ -6,7 +6,8 @@
 
 Re-running the same command skips finished runs and resumes an interrupted one. The report
 (results.md, results.json, PNGs) goes to OUT/report; `scripts/report.py --sweep OUT` rewrites it
-from whatever runs have finished.
+from whatever runs have finished. `dry_run=true` lists what each run needs and runs nothing:
+with `ledger=docs/ledger/NAME`, whether the ledger in git holds the whole sweep.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 from rl_bridge.config import load_config, make_parser, run_cli
 from rl_bridge.report.sweep import write_sweep_report
 from rl_bridge.sweep import SweepConfig, run_sweep
+from rl_bridge.sweep.local import sweep_status
 
 
 def main() -> None:
@@ -27,6 +29,9 @@ def main() -> None:
     args = parser.parse_intermixed_args()
     overrides = [*args.overrides, *([f"ray.address={args.ray}"] if args.ray else [])]
     cfg = load_config(SweepConfig, args.config, overrides)
+    if cfg.dry_run:
+        print("\n".join(sweep_status(cfg)))
+        return
     if cfg.ray.address is None:
         run_sweep(cfg)
     else:

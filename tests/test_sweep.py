@@ -26,6 +26,7 @@ from rl_bridge.report.sweep import (
 from rl_bridge.report.sweep_runs import load_runs
 from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
 from rl_bridge.sweep.ledger import record as ledger_record
+from rl_bridge.sweep.local import sweep_status
 from rl_bridge.sweep.plan import _content
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -313,6 +314,26 @@ def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
     broken.write_text("{")
     with pytest.raises(UserError, match="not a readable ledger record"):
         run_sweep(_cfg(tmp_path / "again", f"ledger={ledger}"), runner=_refuse)
+
+
+def test_a_dry_run_says_what_each_run_needs_and_writes_nothing(sweep, tmp_path):
+    out, _ = sweep
+    ledger = tmp_path / "ledger"
+    for run in plan_sweep(_cfg(out)):
+        ledger_record(run, ledger)
+    assert sweep_status(_cfg(out))[-1] == "0 of 4 runs left to run"
+    assert sweep_status(_cfg(out))[0].endswith("il1 seed 0: finished here")
+    fresh = tmp_path / "fresh"
+    lines = sweep_status(_cfg(fresh, f"ledger={ledger}"))
+    assert lines[-1] == "0 of 4 runs left to run"
+    assert all("in the ledger" in line for line in lines[:-1])
+    (ledger / "il0" / "seed_1.json").unlink()
+    lines = sweep_status(_cfg(fresh, f"ledger={ledger}"))
+    assert lines[-1] == "1 of 4 runs left to run"
+    assert lines[3].endswith(
+        "to run: collect, pretrain, finetune, evaluate pretrained, evaluate finetuned"
+    )
+    assert not fresh.exists()
 
 
 def test_marked_tables_are_checked_and_written_from_the_ledger(sweep, tmp_path, monkeypatch):

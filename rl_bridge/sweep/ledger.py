@@ -57,9 +57,8 @@ def record(run: Run, ledger: Path) -> Path:
     return path
 
 
-def restore(run: Run, ledger: Path) -> dict | None:
-    """Write a run's evaluations from its ledger record; returns the record, or None when there
-    is none or it is stale (the caller writes the run's ``run.json``, curves included)."""
+def matching_record(run: Run, ledger: Path) -> dict | None:
+    """A run's ledger record when its keys match the run's, else None (none, or stale)."""
     path = record_path(run, ledger)
     if not path.is_file():
         return None
@@ -68,7 +67,14 @@ def restore(run: Run, ledger: Path) -> dict | None:
         stale = entry.get("version") != LEDGER_VERSION or entry["keys"] != _keys(run)
     except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
         raise UserError(f"{path}: not a readable ledger record ({exc!r}); remove it") from None
-    if stale:
+    return None if stale else entry
+
+
+def restore(run: Run, ledger: Path) -> dict | None:
+    """Write a run's evaluations from its ledger record; returns the record, or None when there
+    is none or it is stale (the caller writes the run's ``run.json``, curves included)."""
+    entry = matching_record(run, ledger)
+    if entry is None:
         return None
     for name, (spec, eval_path) in run.evals.items():
         if not eval_path.is_file():

@@ -12,8 +12,8 @@ from typing import Any
 from rl_bridge.checkpoint import load_checkpoint
 from rl_bridge.config import save_config
 from rl_bridge.pipeline import evaluate_planner, run_stage, stage_done
+from rl_bridge.sweep.ledger import matching_record, record_path
 from rl_bridge.sweep.ledger import record as ledger_record
-from rl_bridge.sweep.ledger import record_path
 from rl_bridge.sweep.ledger import restore as ledger_restore
 from rl_bridge.sweep.plan import SweepConfig, plan_sweep
 from rl_bridge.sweep.runs import Run, Stage
@@ -103,6 +103,31 @@ def restore_runs(runs: list[Run], ledger: Path) -> list[Run]:
             write_manifest(run, restored=entry)
             restored.append(run)
     return restored
+
+
+def run_status(run: Run, ledger: Path | None) -> str:
+    """What running the sweep would do with a run, read without writing anything."""
+    if ledger is not None and matching_record(run, ledger) is not None:
+        return f"in the ledger ({record_path(run, ledger)})"
+    left = [stage.name for stage in run.stages if not stage_done(stage.name, stage.cfg)]
+    left += [f"evaluate {name}" for name, (_, path) in run.evals.items() if not path.is_file()]
+    return f"to run: {', '.join(left)}" if left else "finished here"
+
+
+def sweep_status(cfg: SweepConfig) -> list[str]:
+    """A line per run (``run_status``), then how many are left: whether a ledger holds the
+    whole sweep, answered without running or writing anything."""
+    runs = plan_sweep(cfg)
+    ledger = Path(cfg.ledger) if cfg.ledger else None
+    states = [run_status(run, ledger) for run in runs]
+    left = sum(state.startswith("to run") for state in states)
+    return [
+        *(
+            f"[{i}/{len(runs)}] {run.label}: {state}"
+            for i, (run, state) in enumerate(zip(runs, states, strict=True), 1)
+        ),
+        f"{left} of {len(runs)} runs left to run",
+    ]
 
 
 def _stage_times(stage: Stage) -> float | None:

@@ -92,6 +92,11 @@ class SweepConfig:
         "finished run is recorded there, and a run whose record matches its keys is restored "
         "from it instead of run (null: none; not with ray.address)",
     )
+    dry_run: bool = param(
+        False,
+        "list each run as the sweep would find it (in the ledger, finished here, or the stages "
+        "left to run), run nothing and write nothing",
+    )
 
 
 def _digest(*parts: Any) -> str:
