@@ -143,13 +143,17 @@ class BridgeActor(TensorDictModuleBase, Traced):
         shape = (obs.shape[0], planner.plan_dim)
         noise = planner.gen.start_noise(shape, obs, generator) if stochastic else None
         x, x_T = planner.chain_start(anchor, noise)
+        times = planner.times[:-1]
+        modulation = planner.step_modulations(x, times[self.first_tuned :])
+        if self.reference is not None:
+            modulation |= self.reference.step_modulations(x, times[: self.first_tuned])
         states = []
-        for i, (t, s) in enumerate(zip(planner.times[:-1], planner.times[1:], strict=True)):
+        for i, (t, s) in enumerate(zip(times, planner.times[1:], strict=True)):
             tuned = i >= self.first_tuned
             net, net_ctx = (planner, ctx) if tuned else (self.reference, ref_ctx)
             if i == self.first_tuned:
                 states.append(x)
-            x0_hat = net.denoise(net_ctx, x, t, x_T)
+            x0_hat = net.denoise(net_ctx, x, t, x_T, modulation[t])
             x_next, mean, std = bridge_step(
                 planner.schedule, x, t, s, x0_hat, x_T, eta, min_std=floor, generator=generator
             )

@@ -20,6 +20,7 @@ Composition for the RL actor: `encode` once per observation, then `anchor_logits
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -41,6 +42,7 @@ from rl_bridge.nets import (
     SceneCache,
     SceneEncoder,
 )
+from rl_bridge.nets.layers import Modulation
 from rl_bridge.nets.tracing import Traced, traced_call
 from rl_bridge.trajectory import PLAN_DIM, PLAN_SPACES, Normalizer, to_geometric
 
@@ -199,10 +201,33 @@ class BridgePlanner(Traced):
         cond = self.condition(anchor)
         return self.gen.start(self.schedule, self.anchors[anchor], cond, noise), cond
 
-    def denoise(self, ctx: PlanContext, x_t: Tensor, t: float | Tensor, x_T: Tensor) -> Tensor:
+    def denoise(
+        self,
+        ctx: PlanContext,
+        x_t: Tensor,
+        t: float | Tensor,
+        x_T: Tensor,
+        modulation: tuple[Modulation, ...] | None = None,
+    ) -> Tensor:
         """x_theta: x_t (B, D), t float or (B,), condition x_T (B, D) -> x0_hat (B, D),
-        normalised."""
-        return self.denoiser(x_t, t, x_T, ctx.cache)
+        normalised; ``modulation``: ``step_modulations``' entry of t."""
+        return self.denoiser(x_t, t, x_T, ctx.cache, modulation)
+
+    def step_modulations(
+        self, x: Tensor, times: Sequence[float]
+    ) -> dict[float, tuple[Modulation, ...]]:
+        """The denoiser's time modulation of x's B rows at each chain time, all steps in one
+        call (at batch 1 the time's layers were a tenth of a plan): {t: per block a pair of
+        (B, 1, d)}."""
+        t = x.new_tensor(list(times))[:, None].expand(len(times), x.shape[0]).reshape(-1)
+        steps = [
+            tuple(m.unflatten(0, (len(times), -1)) for m in block)
+            for block in self.denoiser.modulations(t)
+        ]
+        return {
+            time: tuple((gain[i], shift[i]) for gain, shift in steps)
+            for i, time in enumerate(times)
+        }
 
     def run_bridge(
         self,
@@ -216,9 +241,10 @@ class BridgePlanner(Traced):
         """The S-step reverse chain from x_start (B, D) with condition cond (default: x_start,
         the bridge's anchor); samples (B, S + 1, D), normalised."""
         cond = x_start if cond is None else cond
+        modulation = self.step_modulations(x_start, self.times[:-1])
         return bridge_chain(
             self.schedule,
-            lambda x, t: self.denoise(ctx, x, t, cond),
+            lambda x, t: self.denoise(ctx, x, t, cond, modulation[t]),
             x_start,
             self.times,
             eta,

@@ -6,6 +6,7 @@ Shapes:
     N: scene rows, d: d_model, H: heads, dh = d / H.
     x_t, x_T, output x0_hat: (B, D), normalised; t: float, or (B,) or (B, 1) tensor in [0, T].
     SceneCache.kv: per block a pair (B, H, N, dh); SceneCache.bias: (B, 1, 1, N), 0 or -inf.
+    modulation: per block a pair (B, 1, d), the FiLM gain 1 + scale and shift of the time.
 
 Token i < 10 carries point i of x_t and of the anchor x_T, token 10 (geometric) their speeds; the
 tokens attend to each other, cross-attend to the scene and are FiLM-modulated by the time.
@@ -21,7 +22,14 @@ from torch import Tensor, nn
 
 from rl_bridge.nets.config import NetConfig
 from rl_bridge.nets.encoder import Scene
-from rl_bridge.nets.layers import Attention, FiLM, KeysValues, TimeEmbedding, feed_forward
+from rl_bridge.nets.layers import (
+    Attention,
+    FiLM,
+    KeysValues,
+    Modulation,
+    TimeEmbedding,
+    feed_forward,
+)
 from rl_bridge.nets.tracing import Traced, traced_call
 from rl_bridge.trajectory import PLAN_DIM
 
@@ -40,9 +48,10 @@ class SceneCache(NamedTuple):
         return SceneCache(kv, self.bias.repeat_interleave(k, 0))
 
 
-def plan_tokens(x: Tensor) -> Tensor:
-    """(B, D) -> (B, ceil(D / 2), 2): the (x, y) points, then (v, 0) when D is odd (geometric)."""
-    return F.pad(x, (0, x.shape[-1] % 2)).unflatten(-1, (-1, 2))
+def plan_tokens(x: Tensor, dim: int) -> Tensor:
+    """(B, D) -> (B, ceil(D / 2), 2): the (x, y) points, then (v, 0) when D is odd (geometric).
+    D is given, not read from x, so a trace records no size ops."""
+    return F.pad(x, (0, dim % 2)).unflatten(-1, (-1, 2))
 
 
 class _DenoiserBlock(nn.Module):
@@ -57,11 +66,11 @@ class _DenoiserBlock(nn.Module):
         self.film = FiLM(d, d)
         self.ff = feed_forward(d, cfg.mlp_ratio, cfg.dropout)
 
-    def forward(self, h: Tensor, temb: Tensor, kv: KeysValues, bias: Tensor) -> Tensor:
+    def forward(self, h: Tensor, modulation: Modulation, kv: KeysValues, bias: Tensor) -> Tensor:
         x = self.norm_self(h)
         h = h + self.self_attn(x, x)
         h = h + self.cross_attn.attend(self.norm_cross(h), kv, bias)
-        return h + self.ff(self.film(self.norm_ff(h), temb))
+        return h + self.ff(self.film(self.norm_ff(h), modulation))
 
 
 class Denoiser(Traced):
@@ -84,18 +93,35 @@ class Denoiser(Traced):
         kv = tuple(block.cross_attn.keys_values(scene.tokens) for block in self.blocks)
         return SceneCache(kv, scene.bias)
 
-    def forward(self, x_t: Tensor, t: float | Tensor, x_T: Tensor, cache: SceneCache) -> Tensor:
-        """x_t (B, D), t float or (B,), x_T (B, D), cache of B scenes -> x0_hat (B, D).
+    def modulations(self, t: Tensor) -> tuple[Modulation, ...]:
+        """t (R,) -> each block's FiLM modulation at those times, pairs of (R, 1, d): all of a
+        step that depends on its time alone. A chain computes it for all its steps in one call
+        (a call of 4 rows or more rounds each row alike, so a step's rows are as before)."""
+        temb = self.time(t)
+        return tuple(block.film.modulation(temb) for block in self.blocks)
+
+    def forward(
+        self,
+        x_t: Tensor,
+        t: float | Tensor,
+        x_T: Tensor,
+        cache: SceneCache,
+        modulation: tuple[Modulation, ...] | None = None,
+    ) -> Tensor:
+        """x_t (B, D), t float or (B,), x_T (B, D), cache of B scenes -> x0_hat (B, D);
+        ``modulation``: ``modulations`` at t, where the caller computed them with its chain's.
 
         Without gradients and dropout (planning, collection, evaluation) it runs a trace of the same
         computation: the same kernels on the same inputs, so bit-identical, at half the cost of
         a call at batch 1 and about 1.1x at 64 rows, where Python's per-op overhead matters less.
         """
+        if modulation is not None:  # a chain's step, within the chain's own trace
+            return self._denoise(x_t, x_T, cache.bias, modulation, *flat_kv(cache))
         if isinstance(t, Tensor):
             t = t.reshape(-1).expand(x_t.shape[0])
         else:
             t = x_t.new_full((x_t.shape[0],), t)
-        flat = (x_t, t, x_T, cache.bias, *(tensor for kv in cache.kv for tensor in kv))
+        flat = (x_t, t, x_T, cache.bias, *flat_kv(cache))
         dropout = self.training and self.dropout > 0
         if torch.is_grad_enabled() or dropout or torch.jit.is_tracing():  # (a plan's trace
             return self.predict(*flat)  # records these ops in its own)
@@ -104,8 +130,23 @@ class Denoiser(Traced):
     def predict(self, x_t: Tensor, t: Tensor, x_T: Tensor, bias: Tensor, *kv: Tensor) -> Tensor:
         """``forward`` on tensors only (t (B,), kv the blocks' keys and values in turn): the
         signature a trace records."""
-        temb = self.time(t)
-        h = self.embed(torch.cat([plan_tokens(x_t), plan_tokens(x_T)], dim=-1)) + self.pos
+        return self._denoise(x_t, x_T, bias, self.modulations(t), *kv)
+
+    def _denoise(
+        self,
+        x_t: Tensor,
+        x_T: Tensor,
+        bias: Tensor,
+        modulation: tuple[Modulation, ...],
+        *kv: Tensor,
+    ) -> Tensor:
+        tokens = [plan_tokens(x, self.plan_dim) for x in (x_t, x_T)]
+        h = self.embed(torch.cat(tokens, dim=-1)) + self.pos
         for i, block in enumerate(self.blocks):
-            h = block(h, temb, (kv[2 * i], kv[2 * i + 1]), bias)
+            h = block(h, modulation[i], (kv[2 * i], kv[2 * i + 1]), bias)
         return self.head(self.norm(h)).flatten(-2)[:, : self.plan_dim]
+
+
+def flat_kv(cache: SceneCache) -> tuple[Tensor, ...]:
+    """The blocks' keys and values in turn."""
+    return tuple(tensor for kv in cache.kv for tensor in kv)

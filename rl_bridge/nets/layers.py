@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 KeysValues = tuple[Tensor, Tensor]
+Modulation = tuple[Tensor, Tensor]  # FiLM's (1 + scale, shift)
 
 
 def attention_bias(mask: Tensor, dtype: torch.dtype) -> Tensor:
@@ -34,6 +35,7 @@ class Attention(nn.Module):
         super().__init__()
         self.heads = heads
         self.dropout = dropout
+        self.scale = (d_model // heads) ** -0.5  # a float: a trace would record size ops
         self.q = nn.Linear(d_model, d_model)
         self.kv = nn.Linear(d_model, 2 * d_model)
         self.out = nn.Linear(d_model, d_model)
@@ -51,7 +53,7 @@ class Attention(nn.Module):
         """
         k, v = kv
         q = self.q(x).unflatten(-1, (self.heads, -1)).transpose(1, 2)
-        scores = q @ k.transpose(-1, -2) * q.shape[-1] ** -0.5
+        scores = q @ k.transpose(-1, -2) * self.scale
         if bias is not None:
             scores = scores + bias
         weights = (scores - scores.amax(-1, keepdim=True)).exp()
@@ -93,13 +95,21 @@ class TimeEmbedding(nn.Module):
 
 
 class FiLM(nn.Module):
-    """Feature-wise modulation h (1 + scale) + shift by a conditioning vector (the time)."""
+    """Feature-wise modulation h (1 + scale) + shift by a conditioning vector (the time).
+
+    The modulation is its own call: it depends on the time only, so a chain computes it for
+    all its steps at once (``Denoiser.modulations``)."""
 
     def __init__(self, d_cond: int, d_model: int) -> None:
         super().__init__()
         self.proj = nn.Linear(d_cond, 2 * d_model)
 
-    def forward(self, h: Tensor, cond: Tensor) -> Tensor:
-        """h (B, L, d), cond (B, d_cond) -> (B, L, d)."""
+    def modulation(self, cond: Tensor) -> Modulation:
+        """cond (B, d_cond) -> (1 + scale, shift), each (B, 1, d)."""
         scale, shift = self.proj(cond).unsqueeze(1).chunk(2, dim=-1)
-        return h * (1.0 + scale) + shift
+        return 1.0 + scale, shift
+
+    def forward(self, h: Tensor, modulation: Modulation) -> Tensor:
+        """h (B, L, d), modulation (``modulation``) -> (B, L, d)."""
+        gain, shift = modulation
+        return h * gain + shift
