@@ -7,8 +7,9 @@
 # behaviour-cloned start (checkpoints/bc.pt) is evaluated as its own planner, "bc".
 # Costs by the sweep's stage timers (docs/results.md): collection 230-235 s, a default
 # pretraining 712 s alone, bridge fine-tuning 955-1,000 s alone (96,000 plans; 460-543 s at the
-# first default's 64,000 on two threads), Gaussian 267-382 s (first default), DAgger 923-1,145 s,
-# a 7-family 200-episode evaluation 30-170 s. docs/history.md's baselines tables are this
+# first default's 64,000 on two threads), Gaussian 765 / 785 s on average (scratch / bc, 96,000
+# plans), DAgger 923-1,145 s, a 7-family 200-episode evaluation 30-170 s; the whole grid 5.59 h
+# by its report's cost line (2026-12-22). docs/history.md's baselines tables are this
 # sweep on the first benchmark's defaults (about 4 h). `dagger` is the imitation-side answer:
 # DAgger from each seed's imitation planner on the families fine-tuning trains on, the expert's
 # waits and aborts kept (dagger.reactions), 3 rounds of 100 episodes per family, 4 epochs each;
