@@ -115,7 +115,7 @@ class Denoiser(Traced):
         computation: the same kernels on the same inputs, so bit-identical, at half the cost of
         a call at batch 1 and about 1.1x at 64 rows, where Python's per-op overhead matters less.
         """
-        if modulation is not None:  # a chain's step, within the chain's own trace
+        if modulation is not None:  # a chain's step: traced with its chain where it is
             return self._denoise(x_t, x_T, cache.bias, modulation, *flat_kv(cache))
         if isinstance(t, Tensor):
             t = t.reshape(-1).expand(x_t.shape[0])
