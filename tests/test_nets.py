@@ -136,3 +136,23 @@ def test_the_traced_denoiser_is_the_eager_one_bit_for_bit() -> None:
     x = torch.randn(2, PLAN_DIM, dtype=torch.float64)
     with torch.no_grad():
         assert denoiser(x, 0.2, x, cache).dtype == torch.float64
+
+
+def test_a_chain_modulates_each_step_as_the_step_alone_would() -> None:
+    """A chain computes its steps' time modulation in one call of steps x B rows; from 4 rows up
+    a step's rows are the ones a call of its own gives, bit for bit, so the chain's steps (and
+    every plan of 4 rows or more) are what one denoiser call per step would give."""
+    torch.manual_seed(0)
+    planner = BridgePlanner(
+        PlannerConfig(), torch.randn(60, PLAN_DIM), Normalizer.identity()
+    ).eval()
+    times = planner.times[:-1]
+    with torch.no_grad():
+        for batch in (4, 5, 8, 13, 64):
+            x = torch.randn(batch, PLAN_DIM)
+            chain = planner.step_modulations(x, times)
+            assert list(chain) == times
+            for t in times:
+                alone = planner.denoiser.modulations(x.new_full((batch,), t))
+                for (gain, shift), (gain_1, shift_1) in zip(chain[t], alone, strict=True):
+                    assert torch.equal(gain, gain_1) and torch.equal(shift, shift_1)
