@@ -144,9 +144,9 @@ class BridgeActor(TensorDictModuleBase, Traced):
         noise = planner.gen.start_noise(shape, obs, generator) if stochastic else None
         x, x_T = planner.chain_start(anchor, noise)
         times = planner.times[:-1]
-        modulation = planner.step_modulations(x, times[self.first_tuned :])
+        modulation = planner.denoiser.step_modulations(x, times[self.first_tuned :])
         if self.reference is not None:
-            modulation |= self.reference.step_modulations(x, times[: self.first_tuned])
+            modulation |= self.reference.denoiser.step_modulations(x, times[: self.first_tuned])
         states = []
         for i, (t, s) in enumerate(zip(times, planner.times[1:], strict=True)):
             tuned = i >= self.first_tuned

@@ -20,7 +20,6 @@ Composition for the RL actor: `encode` once per observation, then `anchor_logits
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -210,24 +209,8 @@ class BridgePlanner(Traced):
         modulation: tuple[Modulation, ...] | None = None,
     ) -> Tensor:
         """x_theta: x_t (B, D), t float or (B,), condition x_T (B, D) -> x0_hat (B, D),
-        normalised; ``modulation``: ``step_modulations``' entry of t."""
+        normalised; ``modulation``: ``Denoiser.step_modulations``' entry of t."""
         return self.denoiser(x_t, t, x_T, ctx.cache, modulation)
-
-    def step_modulations(
-        self, x: Tensor, times: Sequence[float]
-    ) -> dict[float, tuple[Modulation, ...]]:
-        """The denoiser's time modulation of x's B rows at each chain time, all steps in one
-        call (at batch 1 the time's layers were a tenth of a plan): {t: per block a pair of
-        (B, 1, d)}."""
-        t = x.new_tensor(list(times))[:, None].expand(len(times), x.shape[0]).reshape(-1)
-        steps = [
-            tuple(m.unflatten(0, (len(times), -1)) for m in block)
-            for block in self.denoiser.modulations(t)
-        ]
-        return {
-            time: tuple((gain[i], shift[i]) for gain, shift in steps)
-            for i, time in enumerate(times)
-        }
 
     def run_bridge(
         self,
@@ -241,7 +224,7 @@ class BridgePlanner(Traced):
         """The S-step reverse chain from x_start (B, D) with condition cond (default: x_start,
         the bridge's anchor); samples (B, S + 1, D), normalised."""
         cond = x_start if cond is None else cond
-        modulation = self.step_modulations(x_start, self.times[:-1])
+        modulation = self.denoiser.step_modulations(x_start, self.times[:-1])
         return bridge_chain(
             self.schedule,
             lambda x, t: self.denoise(ctx, x, t, cond, modulation[t]),

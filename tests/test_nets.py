@@ -150,9 +150,18 @@ def test_a_chain_modulates_each_step_as_the_step_alone_would() -> None:
     with torch.no_grad():
         for batch in (4, 5, 8, 13, 64):
             x = torch.randn(batch, PLAN_DIM)
-            chain = planner.step_modulations(x, times)
+            chain = planner.denoiser.step_modulations(x, times)
             assert list(chain) == times
             for t in times:
                 alone = planner.denoiser.modulations(x.new_full((batch,), t))
                 for (gain, shift), (gain_1, shift_1) in zip(chain[t], alone, strict=True):
                     assert torch.equal(gain, gain_1) and torch.equal(shift, shift_1)
+            # a modulated step, traced (no gradient) and eager, is the plain step
+            cache = planner.denoiser.cache(planner.encoder(_obs(batch, seed=batch)))
+            x_T, t = torch.randn(batch, PLAN_DIM), times[3]
+            plain = planner.denoiser(x, t, x_T, cache)
+            assert torch.equal(planner.denoiser(x, t, x_T, cache, chain[t]), plain)
+            with torch.enable_grad():
+                eager = planner.denoiser(x, t, x_T, cache, chain[t])
+            assert torch.equal(eager.detach(), plain)
+    assert "_trace_modulated" in planner.denoiser.__dict__

@@ -14,6 +14,7 @@ tokens attend to each other, cross-attend to the scene and are FiLM-modulated by
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
@@ -100,6 +101,20 @@ class Denoiser(Traced):
         temb = self.time(t)
         return tuple(block.film.modulation(temb) for block in self.blocks)
 
+    def step_modulations(
+        self, x: Tensor, times: Sequence[float]
+    ) -> dict[float, tuple[Modulation, ...]]:
+        """``modulations`` of x's B rows at each of a chain's times, all in one call (at batch 1
+        the time's layers were a tenth of a plan): {t: per block a pair of (B, 1, d)}."""
+        t = x.new_tensor(list(times))[:, None].expand(len(times), x.shape[0]).reshape(-1)
+        steps = [
+            tuple(m.unflatten(0, (len(times), -1)) for m in block) for block in self.modulations(t)
+        ]
+        return {
+            time: tuple((gain[i], shift[i]) for gain, shift in steps)
+            for i, time in enumerate(times)
+        }
+
     def forward(
         self,
         x_t: Tensor,
@@ -115,35 +130,37 @@ class Denoiser(Traced):
         computation: the same kernels on the same inputs, so bit-identical, at half the cost of
         a call at batch 1 and about 1.1x at 64 rows, where Python's per-op overhead matters less.
         """
-        if modulation is not None:  # a chain's step: traced with its chain where it is
-            return self._denoise(x_t, x_T, cache.bias, modulation, *flat_kv(cache))
-        if isinstance(t, Tensor):
-            t = t.reshape(-1).expand(x_t.shape[0])
-        else:
-            t = x_t.new_full((x_t.shape[0],), t)
-        flat = (x_t, t, x_T, cache.bias, *flat_kv(cache))
+        if modulation is None:
+            if isinstance(t, Tensor):
+                t = t.reshape(-1).expand(x_t.shape[0])
+            else:
+                t = x_t.new_full((x_t.shape[0],), t)
+            name, fn, flat = "predict", self.predict, (x_t, t, x_T, cache.bias, *flat_kv(cache))
+        else:  # a chain's step: its time's layers ran with the chain's
+            gains_shifts = (tensor for pair in modulation for tensor in pair)
+            flat = (x_t, x_T, cache.bias, *gains_shifts, *flat_kv(cache))
+            name, fn = "modulated", self.modulated
         dropout = self.training and self.dropout > 0
         if torch.is_grad_enabled() or dropout or torch.jit.is_tracing():  # (a plan's trace
-            return self.predict(*flat)  # records these ops in its own)
-        return traced_call(self, "predict", self.predict, flat)
+            return fn(*flat)  # records these ops in its own)
+        return traced_call(self, name, fn, flat)
 
     def predict(self, x_t: Tensor, t: Tensor, x_T: Tensor, bias: Tensor, *kv: Tensor) -> Tensor:
         """``forward`` on tensors only (t (B,), kv the blocks' keys and values in turn): the
         signature a trace records."""
-        return self._denoise(x_t, x_T, bias, self.modulations(t), *kv)
+        gains_shifts = (tensor for pair in self.modulations(t) for tensor in pair)
+        return self.modulated(x_t, x_T, bias, *gains_shifts, *kv)
 
-    def _denoise(
-        self,
-        x_t: Tensor,
-        x_T: Tensor,
-        bias: Tensor,
-        modulation: tuple[Modulation, ...],
-        *kv: Tensor,
-    ) -> Tensor:
+    def modulated(self, x_t: Tensor, x_T: Tensor, bias: Tensor, *tensors: Tensor) -> Tensor:
+        """``forward`` with its time's modulation given, on tensors only: each block's gain and
+        shift in turn, then each block's keys and values in turn."""
+        n = 2 * len(self.blocks)
+        modulation, kv = tensors[:n], tensors[n:]
         tokens = [plan_tokens(x, self.plan_dim) for x in (x_t, x_T)]
         h = self.embed(torch.cat(tokens, dim=-1)) + self.pos
         for i, block in enumerate(self.blocks):
-            h = block(h, modulation[i], (kv[2 * i], kv[2 * i + 1]), bias)
+            pair, keys_values = modulation[2 * i : 2 * i + 2], kv[2 * i : 2 * i + 2]
+            h = block(h, pair, keys_values, bias)
         return self.head(self.norm(h)).flatten(-2)[:, : self.plan_dim]
 
 

@@ -109,8 +109,7 @@ def run_status(run: Run, ledger: Path | None) -> str:
     """What running the sweep would do with a run, read without writing anything."""
     if ledger is not None and matching_record(run, ledger) is not None:
         return f"in the ledger ({record_path(run, ledger)})"
-    left = [stage.name for stage in run.stages if not stage_done(stage.name, stage.cfg)]
-    left += [f"evaluate {name}" for name, (_, path) in run.evals.items() if not path.is_file()]
+    left = [name if name != "evaluate" else f"evaluate {key}" for _, name, key in _pending([run])]
     return f"to run: {', '.join(left)}" if left else "finished here"
 
 
