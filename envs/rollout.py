@@ -8,7 +8,10 @@ up to POOL episodes at once with one call per plan step. The caller passes a pic
 zero-argument ``planner_factory`` (a module-level function or a ``functools.partial``); each
 worker process calls it once, so a learned planner loads its checkpoint once per worker. Workers
 run with one torch thread: two processes on two cores is the fast configuration here, more
-threads oversubscribe the CPU.
+threads oversubscribe the CPU. The calling process is one of the workers, and every worker
+claims its next episode from a shared counter when one of its own ends: a spawned worker's
+start-up (5 s of imports) then costs one core those seconds instead of stalling the run, and
+the workers finish together whatever their episodes' lengths.
 
 Episodes are (family, seed) pairs, a family given by name or scenario YAML path and reported by
 name: the first ``episodes`` seeds of ``seed_stage``'s range (envs.seeds) for every family, so
@@ -22,10 +25,12 @@ on them); ``write_gif`` writes frames at the GIF rate used everywhere here.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import itertools
 import multiprocessing as mp
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from multiprocessing.sharedctypes import Synchronized
 from pathlib import Path
 from typing import Protocol
 
@@ -96,25 +101,86 @@ def record_episode(
         env.close()
 
 
+_claims: Synchronized | None = None  # a pool worker's share of the task counter
+
+
+def _share_claims(counter: Synchronized) -> None:
+    """Pool initializer: a synchronized value reaches a spawned worker only at its start."""
+    global _claims
+    _claims = counter
+
+
+def claimed(
+    n: int, counter: Synchronized, before: Callable[[], None] = lambda: None
+) -> Iterator[int]:
+    """Task indices below n, each yielded to exactly one of the processes sharing ``counter``.
+
+    before() runs ahead of every claim: the calling process checks its pool workers there."""
+    while True:
+        before()
+        with counter.get_lock():
+            i = counter.value
+            counter.value += 1
+        if i >= n:
+            return
+        yield i
+
+
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """A worker's planner runs at one thread; the calling process gets its own count back."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def _run_tasks(
     planner_factory: Callable[[], Planner],
     control_steps: int,
     video_dir: str | None,
     tasks: Sequence[tuple[str, int, bool]],
+    order: Iterable[int] | None = None,
 ) -> list[EpisodeMetrics]:
-    """Worker body: run (family, seed, record_video) tasks with one planner instance."""
-    torch.set_num_threads(1)
-    planner = planner_factory()
+    """Worker body: run the (family, seed, record_video) tasks that ``order`` yields (every
+    task, in turn, by default) with one planner instance."""
+    with _one_torch_thread():
+        planner = planner_factory()
+        return _run_planner(planner, control_steps, video_dir, tasks, order)
+
+
+def _pool_worker(
+    planner_factory: Callable[[], Planner],
+    control_steps: int,
+    video_dir: str | None,
+    tasks: Sequence[tuple[str, int, bool]],
+) -> list[EpisodeMetrics]:
+    assert _claims is not None, "a pool worker starts through _share_claims"
+    own = claimed(len(tasks), _claims)
+    return _run_tasks(planner_factory, control_steps, video_dir, tasks, own)
+
+
+def _run_planner(
+    planner: Planner | BatchPlanner,
+    control_steps: int,
+    video_dir: str | None,
+    tasks: Sequence[tuple[str, int, bool]],
+    order: Iterable[int] | None,
+) -> list[EpisodeMetrics]:
+    order = range(len(tasks)) if order is None else order
 
     def save_gif(i: int, env: PlanEnv) -> None:
         if tasks[i][2] and video_dir is not None:
             write_gif(Path(video_dir) / f"{family_name(tasks[i][0])}.gif", env.frames)
 
     if hasattr(planner, "plan_batch"):
-        return run_lockstep(planner, tasks, control_steps, on_end=save_gif)
+        return run_lockstep(planner, tasks, control_steps, on_end=save_gif, order=order)
     envs: dict[tuple[str, bool], PlanEnv] = {}
     out = []
-    for i, (family, seed, record) in enumerate(tasks):
+    for i in order:
+        family, seed, record = tasks[i]
         key = (family, record)
         if key not in envs:
             envs[key] = make_plan_env(family, control_steps, record_frames=record)
@@ -134,10 +200,12 @@ def run_lockstep(
     control_steps: int,
     on_step: StepHook | None = None,
     on_end: Callable[[int, PlanEnv], None] | None = None,
+    order: Iterable[int] | None = None,
 ) -> list[EpisodeMetrics]:
     """(family, seed, record_frames) episodes, up to POOL at once: one ``plan_batch`` call plans
     for every running episode, and an episode that ends hands its env to the next task, so the
-    planner's batch stays full until the last tasks. Returns the metrics in task order.
+    planner's batch stays full until the last tasks. Returns the metrics of the tasks run (those
+    ``order`` yields; every task, in turn, by default) in task order.
 
     on_step(i, env, obs, plan) -> the plan to execute: called before every step of task i, so a
     caller can watch each state (or replace the plan) without a loop of its own; on_end(i, env)
@@ -147,9 +215,9 @@ def run_lockstep(
     # each family's YAML read once: a pool builds up to POOL envs per family, and reading
     # and checking the scenario was 97 % of an env's making under cProfile (59 ms of 61)
     scenarios = {family: load_scenario(family) for family in {task[0] for task in tasks}}
-    results: list[EpisodeMetrics | None] = [None] * len(tasks)
+    results: dict[int, EpisodeMetrics] = {}  # task index -> its metrics
     running: dict[int, tuple[PlanEnv, np.ndarray]] = {}  # task index -> its env, last obs
-    waiting = iter(range(len(tasks)))
+    waiting = iter(range(len(tasks)) if order is None else order)
 
     def start(i: int) -> None:
         family, seed, record = tasks[i]
@@ -184,7 +252,7 @@ def run_lockstep(
                 start(following)
     for env in (e for envs in free.values() for e in envs):
         env.close()
-    return [r for r in results if r is not None]
+    return [results[i] for i in sorted(results)]
 
 
 def evaluate_episodes(
@@ -214,15 +282,23 @@ def evaluate_episodes(
     if workers <= 1:
         results = _run_tasks(planner_factory, control_steps, video, tasks)
     else:
-        chunks = [tasks[i::workers] for i in range(workers)]
-        work = functools.partial(_run_tasks, planner_factory, control_steps, video)
-        # unordered, so a worker's error ends the run at once (starmap waits for every worker)
+        ctx = mp.get_context("spawn")
+        counter = ctx.Value("i", 0)
+        work = functools.partial(_pool_worker, planner_factory, control_steps, video, tasks)
         with (
-            mp.get_context("spawn").Pool(workers) as pool,
+            ctx.Pool(workers - 1, initializer=_share_claims, initargs=(counter,)) as pool,
             worker_errors("an evaluation worker"),
         ):
-            parts = list(pool.imap_unordered(work, chunks))
-        results = [m for part in parts for m in part]
+            spawned = [pool.apply_async(work) for _ in range(workers - 1)]
+
+            def raise_a_workers_error() -> None:  # so that it ends the run at once
+                for part in spawned:
+                    if part.ready() and not part.successful():
+                        part.get()
+
+            own = claimed(len(tasks), counter, before=raise_a_workers_error)
+            results = _run_tasks(planner_factory, control_steps, video, tasks, own)
+            results += [m for part in spawned for m in part.get()]
     order = {family_name(f): i for i, f in enumerate(families)}
     return sorted(results, key=lambda m: (order[m.family], m.seed))
 

@@ -48,9 +48,19 @@ def test_pooled_evaluation_plans_each_episode_as_if_it_ran_alone(tmp_path, monke
 
     factory = functools.partial(CheckpointPlanner, checkpoint)
     pooled = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=1)
+    shared = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=2)
     monkeypatch.setattr(rollout, "POOL", 1)
     alone = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=1)
-    assert pooled == alone and len(pooled) == 6
+    assert pooled == alone == shared and len(pooled) == 6
+
+
+def test_processes_sharing_a_counter_claim_every_task_once():
+    import multiprocessing as mp
+
+    counter = mp.get_context("spawn").Value("i", 0)
+    first, second = rollout.claimed(7, counter), rollout.claimed(7, counter)
+    claims = [next(first), next(second), next(second), *first, *second]
+    assert sorted(claims) == list(range(7)) and claims[:3] == [0, 1, 2]
 
 
 def _broken_planner():
