@@ -199,16 +199,24 @@ class OvertakingEnv(AbstractEnv):
 
     # --- per control step ----------------------------------------------------------------------
 
-    def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict]:
-        """``step`` without the observation: (reward, terminated, truncated, info). PlanEnv
-        runs the control steps of a plan with it and observes once at the end, since nobody
-        reads the observations in between (a fifth of a control step's cost)."""
+    def advance(self, action: np.ndarray) -> tuple[float, bool, bool]:
+        """``step`` without the observation and the info: (reward, terminated, truncated).
+        PlanEnv runs the control steps of a plan with it, reads each one's ``reward_terms``,
+        and observes and builds the info once at the end, since nobody reads those in between
+        (a fifth of a control step's cost, and 14 us of it)."""
         self.time += 1 / self.config["policy_frequency"]
         self._simulate(action)
-        info = self._info(None, action)
         if self.render_mode == "human":
             self.render()
-        return self._reward(action), self._is_terminated(), self._is_truncated(), info
+        return self._reward(action), self._is_terminated(), self._is_truncated()
+
+    def reward_terms(self) -> dict[str, float]:
+        """The last control step's named reward terms (read-only; ``info["rewards"]`` copies)."""
+        return self._terms
+
+    def info(self, action: np.ndarray) -> dict:
+        """The info ``step`` returns after its control step with ``action``."""
+        return self._info(None, action)
 
     def observe(self) -> np.ndarray:
         """The observation of the current state, as ``step`` returns it."""

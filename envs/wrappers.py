@@ -156,15 +156,15 @@ class PlanEnv(gym.Wrapper):
         total, terms = 0.0, dict.fromkeys(REWARD_TERMS, 0.0)
         for _ in range(self.control_steps):
             action = self.tracker.action(ego.position, ego.heading, ego.speed, base.dt)
-            reward, terminated, truncated, info = base.advance(action)
+            reward, terminated, truncated = base.advance(action)
             if self.record_frames:
                 self.frames.append(self._frame())
             total += reward
-            for k, v in info["rewards"].items():
+            for k, v in base.reward_terms().items():
                 terms[k] += v
             if terminated or truncated:
                 break
-        info = self._plan_info(info, terms)
+        info = self._plan_info(base.info(action), terms)
         info["plan_sanitized"] = nonfinite or clipped
         return base.observe(), total, terminated, truncated, info
 
