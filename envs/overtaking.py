@@ -203,7 +203,7 @@ class OvertakingEnv(AbstractEnv):
         """``step`` without the observation and the info: (reward, terminated, truncated).
         PlanEnv runs the control steps of a plan with it, reads each one's ``reward_terms``,
         and observes and builds the info once at the end, since nobody reads those in between
-        (a fifth of a control step's cost, and 14 us of it)."""
+        (the observation was a fifth of a control step's cost, the info 14 us)."""
         self.time += 1 / self.config["policy_frequency"]
         self._simulate(action)
         if self.render_mode == "human":

@@ -127,14 +127,16 @@ def claimed(
 
 
 @contextlib.contextmanager
-def _one_torch_thread() -> Iterator[None]:
-    """A worker's planner runs at one thread; the calling process gets its own count back."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+def torch_threads(n: int) -> Iterator[None]:
+    """torch at n threads inside, the caller's count back after: one plan at a time is fastest
+    on one thread here (more oversubscribe the cores), and the calling process of an evaluation
+    is one of its workers."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
     try:
         yield
     finally:
-        torch.set_num_threads(threads)
+        torch.set_num_threads(before)
 
 
 def _run_tasks(
@@ -145,10 +147,9 @@ def _run_tasks(
     order: Iterable[int] | None = None,
 ) -> list[EpisodeMetrics]:
     """Worker body: run the (family, seed, record_video) tasks that ``order`` yields (every
-    task, in turn, by default) with one planner instance."""
-    with _one_torch_thread():
-        planner = planner_factory()
-        return _run_planner(planner, control_steps, video_dir, tasks, order)
+    task, in turn, by default) with one planner instance, at one torch thread."""
+    with torch_threads(1):
+        return _run_planner(planner_factory(), control_steps, video_dir, tasks, order)
 
 
 def _pool_worker(
@@ -169,8 +170,6 @@ def _run_planner(
     tasks: Sequence[tuple[str, int, bool]],
     order: Iterable[int] | None,
 ) -> list[EpisodeMetrics]:
-    order = range(len(tasks)) if order is None else order
-
     def save_gif(i: int, env: PlanEnv) -> None:
         if tasks[i][2] and video_dir is not None:
             write_gif(Path(video_dir) / f"{family_name(tasks[i][0])}.gif", env.frames)
@@ -179,7 +178,7 @@ def _run_planner(
         return run_lockstep(planner, tasks, control_steps, on_end=save_gif, order=order)
     envs: dict[tuple[str, bool], PlanEnv] = {}
     out = []
-    for i in order:
+    for i in range(len(tasks)) if order is None else order:
         family, seed, record = tasks[i]
         key = (family, record)
         if key not in envs:

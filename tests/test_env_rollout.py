@@ -1,6 +1,7 @@
 """Evaluation gives per-family summaries independent of the worker count and of the pool."""
 
 import functools
+import multiprocessing as mp
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from envs import rollout
 from envs.baselines import keep_planner
 from envs.metrics import SUMMARY_KEYS
 from envs.rollout import evaluate, evaluate_episodes
+from envs.seeds import seeds
 from rl_bridge.benchmark import write_random_init
 from rl_bridge.evaluate import PLAN_CHUNK, CheckpointPlanner
 from rl_bridge.policy import PlannerConfig
@@ -48,19 +50,30 @@ def test_pooled_evaluation_plans_each_episode_as_if_it_ran_alone(tmp_path, monke
 
     factory = functools.partial(CheckpointPlanner, checkpoint)
     pooled = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=1)
-    shared = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=2)
     monkeypatch.setattr(rollout, "POOL", 1)
     alone = evaluate_episodes(factory, ["clear", "parked"], episodes=3, workers=1)
-    assert pooled == alone == shared and len(pooled) == 6
+    assert pooled == alone and len(pooled) == 6
+
+    # a spawned worker, claiming from the counter (here alone on it), plans as the caller does
+    tasks = [(f, seed, False) for f in ("clear", "parked") for seed in seeds("eval", 3)]
+    ctx = mp.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    with ctx.Pool(1, initializer=rollout._share_claims, initargs=(counter,)) as pool:
+        child = pool.apply(rollout._pool_worker, (factory, 5, None, tasks))
+    assert child == pooled
 
 
 def test_processes_sharing_a_counter_claim_every_task_once():
-    import multiprocessing as mp
-
     counter = mp.get_context("spawn").Value("i", 0)
     first, second = rollout.claimed(7, counter), rollout.claimed(7, counter)
     claims = [next(first), next(second), next(second), *first, *second]
     assert sorted(claims) == list(range(7)) and claims[:3] == [0, 1, 2]
+
+
+def _planner_broken_in_a_spawned_worker():
+    if mp.parent_process() is not None:
+        raise ValueError("no planner in this worker")
+    return keep_planner()
 
 
 def _broken_planner():
@@ -81,3 +94,16 @@ def test_a_worker_error_stops_the_evaluation_at_once_in_one_line():
     ):
         evaluate_episodes(_broken_planner, ["clear"], episodes=4, workers=2)
     assert time.monotonic() - start < 30
+
+
+def test_a_spawned_workers_error_stops_the_calling_process_at_its_next_episode():
+    """The calling process runs episodes too: a spawned worker's error must end them at the
+    next claim, not after the caller's share (600 keep-planner timeouts)."""
+    import time
+
+    from envs.errors import WorkerError
+
+    start = time.monotonic()
+    with pytest.raises(WorkerError, match=r"\(ValueError: no planner in this worker\)$"):
+        evaluate_episodes(_planner_broken_in_a_spawned_worker, ["clear"], episodes=600, workers=2)
+    assert time.monotonic() - start < 45

@@ -2,18 +2,23 @@
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from PIL import Image, ImageDraw, ImageFont
 
 from envs.metrics import EpisodeMetrics
 from envs.overtaking import CONTROL_FREQUENCY
-from envs.rollout import GIF_EVERY, Planner, record_episode, run_episode, write_gif
+from envs.rollout import (
+    GIF_EVERY,
+    Planner,
+    record_episode,
+    run_episode,
+    torch_threads,
+    write_gif,
+)
 from envs.scenario import family_name
 from envs.seeds import seeds as seed_list
 from envs.wrappers import make_plan_env
@@ -130,17 +135,6 @@ class EpisodeGif:
     outcomes: list[tuple[str, str]]
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int) -> Iterator[None]:
-    """One plan at a time is fastest on one thread here; more oversubscribe the cores."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 def episode_gif(
     planners: Sequence[tuple[str, str]],
     out_dir: str | Path,
@@ -157,7 +151,7 @@ def episode_gif(
     pretrained planner and the one fine-tuned from it, for choose_seed's first rule.
     """
     out_dir = Path(out_dir)
-    with _torch_threads(1):
+    with torch_threads(1):
         instances = [make_planner(spec) for _, spec in planners]
         if seed is None:
             seed, why = choose_seed(
