@@ -30,6 +30,7 @@ from highway_env.envs.common.observation import observation_factory
 from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
+from envs.action import CheckedContinuousAction
 from envs.metrics import (
     COLLISION_KINDS,
     EpisodeAccumulator,
@@ -99,13 +100,18 @@ class OvertakingEnv(AbstractEnv):
         return config
 
     def define_spaces(self) -> None:
-        """As highway-env's, plus the project's token observation type."""
+        """As highway-env's, plus the project's token observation type, and its continuous
+        action with cheaper checks (envs.action)."""
         obs_config = self.config["observation"]
         if obs_config["type"] == TOKEN_OBSERVATION:
             self.observation_type = TokenObservation(self)
         else:
             self.observation_type = observation_factory(self, obs_config)
-        self.action_type = action_factory(self, self.config["action"])
+        action_config = self.config["action"]
+        if action_config["type"] == "ContinuousAction":
+            self.action_type = CheckedContinuousAction(self, **action_config)
+        else:
+            self.action_type = action_factory(self, action_config)
         self.observation_space = self.observation_type.space()
         self.action_space = self.action_type.space()
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import math
 
-from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import Road, RoadNetwork
+import numpy as np
+from highway_env.road.lane import AbstractLane, LineType, StraightLane
+from highway_env.road.road import LaneIndex, Road, RoadNetwork
 from highway_env.vehicle.objects import RoadObject
 
 from envs.scenario import EGO_LANE_Y, ONCOMING_LANE_Y
@@ -14,7 +15,7 @@ from envs.scenario import EGO_LANE_Y, ONCOMING_LANE_Y
 def two_lane_road(length: float, speed_limit: float) -> RoadNetwork:
     """Lanes a -> b (the oncoming lane's y, then the ego's) and b -> a (oncoming traffic),
     ``length`` [m] long; only the outer edges are continuous, the centre line is striped."""
-    net = RoadNetwork()
+    net = AxisLaneNetwork()
     c, s, n = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
     lanes = [
         ("a", "b", [0, ONCOMING_LANE_Y], [length, ONCOMING_LANE_Y], (c, s)),
@@ -26,6 +27,75 @@ def two_lane_road(length: float, speed_limit: float) -> RoadNetwork:
             start, end, StraightLane(origin, stop, line_types=lines, speed_limit=speed_limit)
         )
     return net
+
+
+# a lane's (index, start x, start y, direction x, direction y, length, heading)
+AxisLane = tuple[LaneIndex, float, float, float, float, float, float]
+
+
+class AxisLaneNetwork(RoadNetwork):
+    """highway-env's ``RoadNetwork`` with the same closest lane at a fraction of its cost.
+
+    Every vehicle of highway-env looks up its closest lane after each of its steps (the ego's
+    lookup was 17 % of a plan's env time, under cProfile), through numpy on 2-vectors. For
+    straight lanes along an axis, the lookup here does the same float operations on plain
+    numbers: the direction's components are -1, 0 or 1, so each dot product is exact in any
+    order of summation, and the distances, hence the chosen lane, are highway-env's to the last
+    bit. A network with any other lane, and a lookup without a heading, go to highway-env's.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._axis_lanes: list[AxisLane] | None = []
+
+    def add_lane(self, _from: str, _to: str, lane: AbstractLane) -> None:
+        super().add_lane(_from, _to, lane)
+        # in the graph's order, which is np.argmin's order of ties in highway-env's lookup
+        indexed = [
+            ((_f, _t, i), each)
+            for _f, to_dict in self.graph.items()
+            for _t, lanes in to_dict.items()
+            for i, each in enumerate(lanes)
+        ]
+        if not all(_along_axis(each) for _, each in indexed):
+            self._axis_lanes = None
+            return
+        self._axis_lanes = [
+            (
+                index,
+                *map(float, each.start),
+                *map(float, each.direction),
+                float(each.length),
+                float(each.heading),
+            )
+            for index, each in indexed
+        ]
+
+    def get_closest_lane_index(
+        self, position: np.ndarray, heading: float | None = None
+    ) -> LaneIndex:
+        if self._axis_lanes is None or heading is None:
+            return super().get_closest_lane_index(position, heading)
+        x, y, heading = float(position[0]), float(position[1]), float(heading)
+        best, best_distance = None, math.inf
+        for index, sx, sy, dx, dy, length, lane_heading in self._axis_lanes:
+            # StraightLane.local_coordinates, then AbstractLane.distance_with_heading (weight 1)
+            s = (x - sx) * dx + (y - sy) * dy
+            r = (x - sx) * -dy + (y - sy) * dx
+            angle = abs(((heading - lane_heading + math.pi) % (2 * math.pi)) - math.pi)
+            distance = abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle
+            if distance < best_distance:  # the first of equals, as np.argmin
+                best, best_distance = index, distance
+        if best is None:  # NaN distances: np.argmin's answer
+            return super().get_closest_lane_index(position, heading)
+        return best
+
+
+def _along_axis(lane: AbstractLane) -> bool:
+    return type(lane) is StraightLane and sorted(abs(float(v)) for v in lane.direction) == [
+        0.0,
+        1.0,
+    ]
 
 
 class CheckedPairsRoad(Road):

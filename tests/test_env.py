@@ -9,12 +9,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from highway_env.road.road import Road
+from highway_env.envs.common.action import ContinuousAction
+from highway_env.road.road import Road, RoadNetwork
 from torchrl.envs.utils import check_env_specs
 
 import envs
+from envs.action import CheckedContinuousAction
 from envs.expert import Expert
 from envs.overtaking import OvertakingEnv
+from envs.road import two_lane_road
 from envs.scenario import FAMILIES, ScenarioConfig, load_scenario
 from envs.seeds import SEED_RANGES, check_disjoint, seeds
 from envs.wrappers import INFO_SPEC_KEYS, REWARD_TERMS, make_plan_env, make_torchrl_env
@@ -146,10 +149,24 @@ def test_episode_seed_schedule_and_reset_info():
     assert isinstance(env.unwrapped, OvertakingEnv)
 
 
+# the env's own faster parts, each with highway-env's original: the patch target and the stock
+HIGHWAY_ENV_PARTS = {
+    "road": ("envs.overtaking.CheckedPairsRoad", Road),
+    "lane lookup": (
+        "envs.road.AxisLaneNetwork.get_closest_lane_index",
+        RoadNetwork.get_closest_lane_index,
+    ),
+    "action": ("envs.action.CheckedContinuousAction.get_action", ContinuousAction.get_action),
+}
+
+
+@pytest.mark.parametrize("part", HIGHWAY_ENV_PARTS)
 @pytest.mark.parametrize("family", ["abort", "stop-and-go"])
-def test_checked_pairs_road_matches_highway_env_collisions(family, monkeypatch):
-    """CheckedPairsRoad skips pairs and far-apart vehicles; every outcome stays highway-env's:
-    the expert's episodes and straight-ahead ones that end in a collision, step by step."""
+def test_the_envs_faster_parts_match_highway_env(family, part, monkeypatch):
+    """CheckedPairsRoad skips pairs and far-apart vehicles, AxisLaneNetwork finds the closest
+    lane in plain floats, CheckedContinuousAction skips checks that change nothing: every
+    outcome stays highway-env's, the expert's episodes and straight-ahead ones that end in a
+    collision, step by step."""
     straight = np.concatenate([np.stack([np.linspace(5, 50, 10), np.zeros(10)], 1).ravel(), [25]])
 
     def trace() -> list:
@@ -162,11 +179,57 @@ def test_checked_pairs_road_matches_highway_env_collisions(family, monkeypatch):
                 obs, reward, terminated, truncated, info = env.step(plan)
                 done = terminated or truncated
                 ego = env.base.vehicle
-                out.append((obs.tobytes(), reward, *ego.position, ego.speed, ego.crashed))
+                out.append(
+                    (obs.tobytes(), reward, *ego.position, ego.speed, ego.crashed, ego.lane_index)
+                )
             out.append((info["collision_kind"], info["min_ttc"], info["elapsed"]))
         return out
 
     fast = trace()
-    monkeypatch.setattr("envs.overtaking.CheckedPairsRoad", Road)
+    monkeypatch.setattr(*HIGHWAY_ENV_PARTS[part])
     assert trace() == fast
     assert any(row[0] for row in fast if len(row) == 3)  # some episode did collide
+
+
+def test_axis_lane_lookup_is_highway_envs_on_edge_cases():
+    """Random poses and the ties between lanes (the two oncoming lanes differ only in heading;
+    midway between lane centres), beyond the road's ends, and non-finite positions."""
+    net = two_lane_road(300.0, 20.0)
+    assert net._axis_lanes is not None
+    rng = np.random.default_rng(0)
+    ys = [0.0, 2.0, 4.0, -2.0, 6.0, 1e-300]
+    headings = [0.0, np.pi, -np.pi, np.pi / 2, -np.pi / 2, 3 * np.pi]
+    poses = [
+        (np.array([rng.uniform(-30, 330), y]), h)
+        for y, h in itertools.product(
+            [*ys, *rng.uniform(-8, 8, 4)], [*headings, *rng.uniform(-7, 7, 4)]
+        )
+        for _ in range(20)
+    ]
+    poses += [
+        (np.array([np.nan, 4.0]), 0.0),
+        (np.array([10.0, np.inf]), 0.1),
+        (np.zeros(2), np.nan),
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # numpy on the non-finite poses
+        for position, heading in poses:
+            stock = RoadNetwork.get_closest_lane_index(net, position, heading)
+            assert net.get_closest_lane_index(position, heading) == stock
+
+
+def test_checked_action_is_highway_envs_on_any_action():
+    env = OvertakingEnv("clear")
+    env.reset(seed=0)
+    assert isinstance(env.action_type, CheckedContinuousAction)
+    actions = [
+        np.array([0.3, -0.7], dtype=np.float32),
+        np.array([1.0, -1.0], dtype=np.float32),
+        np.array([1.5, -3.0]),  # clipped
+        np.array([1, 0]),  # integers
+        [0.2, 0.1],  # not an array
+    ]
+    for a in actions:
+        assert env.action_type.get_action(a) == ContinuousAction.get_action(env.action_type, a)
+    with pytest.raises(ValueError, match="finite"):
+        env.action_type.get_action(np.array([np.nan, 0.0], dtype=np.float32))
