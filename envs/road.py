@@ -84,18 +84,21 @@ class AxisLaneNetwork(RoadNetwork):
             r = (x - sx) * -dy + (y - sy) * dx
             angle = abs(((heading - lane_heading + math.pi) % (2 * math.pi)) - math.pi)
             distance = abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle
+            if distance != distance:  # NaN: np.argmin's answer
+                return super().get_closest_lane_index(position, heading)
             if distance < best_distance:  # the first of equals, as np.argmin
                 best, best_distance = index, distance
-        if best is None:  # NaN distances: np.argmin's answer
+        if best is None:  # every distance infinite
             return super().get_closest_lane_index(position, heading)
         return best
 
 
 def _along_axis(lane: AbstractLane) -> bool:
-    return type(lane) is StraightLane and sorted(abs(float(v)) for v in lane.direction) == [
-        0.0,
-        1.0,
-    ]
+    """A straight lane whose direction is (+-1, 0) or (0, +-1)."""
+    if type(lane) is not StraightLane:
+        return False
+    dx, dy = (abs(float(v)) for v in lane.direction)
+    return {dx, dy} == {0.0, 1.0}
 
 
 class CheckedPairsRoad(Road):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from highway_env.envs.common.action import ContinuousAction
+from highway_env.road.lane import StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from torchrl.envs.utils import check_env_specs
 
@@ -17,7 +18,7 @@ import envs
 from envs.action import CheckedContinuousAction
 from envs.expert import Expert
 from envs.overtaking import OvertakingEnv
-from envs.road import two_lane_road
+from envs.road import AxisLaneNetwork, two_lane_road
 from envs.scenario import FAMILIES, ScenarioConfig, load_scenario
 from envs.seeds import SEED_RANGES, check_disjoint, seeds
 from envs.wrappers import INFO_SPEC_KEYS, REWARD_TERMS, make_plan_env, make_torchrl_env
@@ -191,31 +192,40 @@ def test_the_envs_faster_parts_match_highway_env(family, part, monkeypatch):
     assert any(row[0] for row in fast if len(row) == 3)  # some episode did collide
 
 
-def test_axis_lane_lookup_is_highway_envs_on_edge_cases():
+def _crossing_network() -> AxisLaneNetwork:
+    """Lanes along y (north- and southbound) beside one along x: another graph order and axis."""
+    net = AxisLaneNetwork()
+    net.add_lane("s", "n", StraightLane([2.0, 0.0], [2.0, 200.0]))
+    net.add_lane("w", "e", StraightLane([0.0, 50.0], [300.0, 50.0]))
+    net.add_lane("n", "s", StraightLane([6.0, 200.0], [6.0, 0.0]))
+    return net
+
+
+@pytest.mark.parametrize("network", ["two-lane road", "crossing"])
+def test_axis_lane_lookup_is_highway_envs_on_edge_cases(network):
     """Random poses and the ties between lanes (the two oncoming lanes differ only in heading;
     midway between lane centres), beyond the road's ends, and non-finite positions."""
-    net = two_lane_road(300.0, 20.0)
+    net = two_lane_road(300.0, 20.0) if network == "two-lane road" else _crossing_network()
     assert net._axis_lanes is not None
     rng = np.random.default_rng(0)
-    ys = [0.0, 2.0, 4.0, -2.0, 6.0, 1e-300]
-    headings = [0.0, np.pi, -np.pi, np.pi / 2, -np.pi / 2, 3 * np.pi]
+    coordinates = [0.0, 2.0, 4.0, -2.0, 6.0, 1e-300, 50.0, *rng.uniform(-8, 60, 4)]
+    headings = [0.0, np.pi, -np.pi, np.pi / 2, -np.pi / 2, np.pi / 4, 3 * np.pi]
     poses = [
-        (np.array([rng.uniform(-30, 330), y]), h)
-        for y, h in itertools.product(
-            [*ys, *rng.uniform(-8, 8, 4)], [*headings, *rng.uniform(-7, 7, 4)]
-        )
-        for _ in range(20)
+        (np.array(xy), h)
+        for c, h in itertools.product(coordinates, [*headings, *rng.uniform(-7, 7, 4)])
+        for xy in ([rng.uniform(-30, 330), c], [c, rng.uniform(-30, 230)])
+        for _ in range(10)
     ]
-    poses += [
-        (np.array([np.nan, 4.0]), 0.0),
-        (np.array([10.0, np.inf]), 0.1),
-        (np.zeros(2), np.nan),
-    ]
+    poses += [(np.array([np.nan, 4.0]), 0.0), (np.array([10.0, np.inf]), 0.1)]
+    poses += [(np.zeros(2), np.nan), (np.array([1e308, 4.0]), 0.0)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # numpy on the non-finite poses
         for position, heading in poses:
             stock = RoadNetwork.get_closest_lane_index(net, position, heading)
             assert net.get_closest_lane_index(position, heading) == stock
+    tilted = AxisLaneNetwork()
+    tilted.add_lane("a", "b", StraightLane([0.0, 0.0], [10.0, 10.0]))
+    assert tilted._axis_lanes is None  # highway-env's own lookup then
 
 
 def test_checked_action_is_highway_envs_on_any_action():
