@@ -84,11 +84,9 @@ class AxisLaneNetwork(RoadNetwork):
             r = (x - sx) * -dy + (y - sy) * dx
             angle = abs(((heading - lane_heading + math.pi) % (2 * math.pi)) - math.pi)
             distance = abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle
-            if distance != distance:  # NaN: np.argmin's answer
-                return super().get_closest_lane_index(position, heading)
             if distance < best_distance:  # the first of equals, as np.argmin
                 best, best_distance = index, distance
-        if best is None:  # every distance infinite
+        if best is None:  # a non-finite pose (every distance NaN or infinite): np.argmin's answer
             return super().get_closest_lane_index(position, heading)
         return best
 
