@@ -19,7 +19,8 @@
 # (full diffusion), evaluations 1.7-4.6 min: 3.2-4.1 h per seed, 10.9 h in all, resumable;
 # only=[variants] runs it in parts. On this benchmark (7 families), seed 2: 3.04 h by the
 # report's cost line (pretraining 6-23 min per variant, full diffusion's fine-tuning 9 min);
-# with seed 0's 12 runs, 6.31 h; with 7 of seed 1's, 8.14 h.
+# with seed 0's 12 runs, 6.31 h; with 7 of seed 1's, 8.14 h; 34 of 36 runs (full-geometric's
+# seeds 1 and 2 left), 10.27 h, with about 20 min of a stopped process in it (docs/ablations.md).
 # ledger=docs/ledger/ablations records each finished run, and restores it from a clean clone
 # (the first benchmark's records: docs/ledger/first-benchmark-ablations, stale on this one).
 out: runs/sweeps/ablations
