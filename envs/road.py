@@ -80,10 +80,11 @@ class AxisLaneNetwork(RoadNetwork):
         best, best_distance = None, math.inf
         for index, sx, sy, dx, dy, length, lane_heading in self._axis_lanes:
             # StraightLane.local_coordinates, then AbstractLane.distance_with_heading (weight 1)
-            s = (x - sx) * dx + (y - sy) * dy
-            r = (x - sx) * -dy + (y - sy) * dx
+            ex, ey = x - sx, y - sy
+            s = ex * dx + ey * dy
+            r = ex * -dy + ey * dx
             angle = abs(((heading - lane_heading + math.pi) % (2 * math.pi)) - math.pi)
-            distance = abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle
+            distance = abs(r) + max(s - length, 0) + max(0 - s, 0) + angle  # 1.0 * angle is angle
             if distance < best_distance:  # the first of equals, as np.argmin
                 best, best_distance = index, distance
         if best is None:  # a non-finite pose (every distance NaN or infinite): np.argmin's answer
