@@ -15,6 +15,7 @@ from rl_bridge import keys
 from rl_bridge.actor import ActorConfig, BridgeActor, ValueNet
 from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
 from rl_bridge.nets import NetConfig
+from rl_bridge.policies.bridge import decision_name
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.trajectory import Normalizer
 
@@ -145,6 +146,28 @@ def test_gradients_reach_denoiser_classifier_and_critic():
         assert sum(g.abs().sum() for g in grads) > 0, part
     assert all(p.grad is not None for p in loss.critic.parameters())
     assert out["clip_fraction"].shape == (6,) and out["approx_kl"].shape == (6,)
+
+
+@pytest.mark.parametrize(
+    ("generator", "names"),
+    [("bridge", ["anchor", "step_01", "step_02"]), ("full", ["step_01", "step_02"])],
+)
+def test_ppo_columns_are_named_for_their_decisions(generator, names):
+    """Full diffusion makes no anchor decision: its first PPO column is its first chain step,
+    and the TensorBoard names (ppo/approx_kl/<name>) say so."""
+    torch.manual_seed(0)
+    beta_d = 19.9 if generator == "full" else 2.0  # full diffusion must reach N(0, I)
+    cfg = PlannerConfig(net=NET, n_anchors=6, n_steps=5, generator=generator, beta_d=beta_d)
+    actor = BridgeActor(
+        BridgePlanner(cfg, torch.randn(6, 21), Normalizer.identity()),
+        ActorConfig(finetune_steps=2),
+    )
+    td = _explore(actor, random_obs(4))
+    td[keys.ADVANTAGE] = torch.randn(4, 1)
+    td[keys.VALUE_TARGET] = torch.randn(4, 1)
+    out = _loss(actor, il_coef=0.0)(td)
+    name = decision_name(actor.planner.gen.anchor.decisions)
+    assert [name(j) for j in range(out["approx_kl"].numel())] == names
 
 
 def test_il_term_is_added_and_frozen_reference_stays_put():

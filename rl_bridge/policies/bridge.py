@@ -4,6 +4,7 @@ method, and what pretraining checkpoints hold."""
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -36,6 +37,13 @@ def actor_optimizer(
         {"params": classifier, "lr": lr_classifier or lr},
     ]
     return torch.optim.AdamW(groups, weight_decay=0.0)
+
+
+def decision_name(decisions: int) -> Callable[[int], str]:
+    """Names of a plan's PPO columns: the anchor's (where the planner makes that decision), then
+    the chain's fine-tuned steps from step_01. Full diffusion has no anchor column, so its
+    column 0 is its first step."""
+    return lambda j: "anchor" if j < decisions else f"step_{j - decisions + 1:02d}"
 
 
 class BridgePolicy(Policy):
@@ -73,7 +81,7 @@ class BridgePolicy(Policy):
             lambda model: planner.load_state_dict(model["planner"]),
             {"policy": self.name, "planner_config": to_dict(init.planner_cfg)},
             collect_actor,
-            lambda j: "anchor" if j == 0 else f"step_{j:02d}",
+            decision_name(planner.gen.anchor.decisions),
         )
 
     def load(self, ckpt: Checkpoint, path: Path | str) -> BridgeActor:
