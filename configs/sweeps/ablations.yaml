@@ -17,10 +17,10 @@
 # Cost on 2 cores, on the first benchmark (5 families evaluated), over its 3 seeds: imitation
 # 6-35 min per variant (more with more anchors), fine-tuning 14-28 min (bridge) and 21-30 min
 # (full diffusion), evaluations 1.7-4.6 min: 3.2-4.1 h per seed, 10.9 h in all, resumable;
-# only=[variants] runs it in parts. On this benchmark (7 families), seed 2: 3.04 h by the
-# report's cost line (pretraining 6-23 min per variant, full diffusion's fine-tuning 9 min);
-# with seed 0's 12 runs, 6.31 h; with 7 of seed 1's, 8.14 h; 34 of 36 runs (full-geometric's
-# seeds 1 and 2 left), 10.27 h, with about 20 min of a stopped process in it (docs/ablations.md).
+# only=[variants] runs it in parts. On this benchmark (7 families), all 36 runs: 11.59 h by the
+# report's cost line, with about 20 min of a stopped process in it (pretraining 6-23 min per
+# variant; full diffusion's fine-tuning 21-22 min per seed on a day 2.2x slower than others:
+# docs/ablations.md).
 # ledger=docs/ledger/ablations records each finished run, and restores it from a clean clone
 # (the first benchmark's records: docs/ledger/first-benchmark-ablations, stale on this one).
 out: runs/sweeps/ablations
