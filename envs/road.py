@@ -84,7 +84,7 @@ class AxisLaneNetwork(RoadNetwork):
             s = ex * dx + ey * dy
             r = ex * -dy + ey * dx
             angle = abs(((heading - lane_heading + math.pi) % (2 * math.pi)) - math.pi)
-            distance = abs(r) + max(s - length, 0) + max(0 - s, 0) + angle  # 1.0 * angle is angle
+            distance = abs(r) + max(s - length, 0) + max(0 - s, 0) + angle
             if distance < best_distance:  # the first of equals, as np.argmin
                 best, best_distance = index, distance
         if best is None:  # a non-finite pose (every distance NaN or infinite): np.argmin's answer

@@ -13,9 +13,11 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from rl_bridge import keys
 from rl_bridge.actor import ActorConfig, BridgeActor, ValueNet
+from rl_bridge.gaussian import GaussianConfig
 from rl_bridge.loss import BridgePPOLoss, PPOLossConfig
 from rl_bridge.nets import NetConfig
-from rl_bridge.policies.bridge import decision_name
+from rl_bridge.policies.base import Init, KitSettings
+from rl_bridge.policies.bridge import BridgePolicy
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.trajectory import Normalizer
 
@@ -154,20 +156,23 @@ def test_gradients_reach_denoiser_classifier_and_critic():
 )
 def test_ppo_columns_are_named_for_their_decisions(generator, names):
     """Full diffusion makes no anchor decision: its first PPO column is its first chain step,
-    and the TensorBoard names (ppo/approx_kl/<name>) say so."""
+    and the kit's TensorBoard names (ppo/approx_kl/<name>) say so."""
     torch.manual_seed(0)
     beta_d = 19.9 if generator == "full" else 2.0  # full diffusion must reach N(0, I)
     cfg = PlannerConfig(net=NET, n_anchors=6, n_steps=5, generator=generator, beta_d=beta_d)
-    actor = BridgeActor(
-        BridgePlanner(cfg, torch.randn(6, 21), Normalizer.identity()),
-        ActorConfig(finetune_steps=2),
+    planner = BridgePlanner(cfg, torch.randn(6, 21), Normalizer.identity())
+    settings = KitSettings(
+        None, 0, ActorConfig(finetune_steps=2), PPOLossConfig(il_coef=0.0), GaussianConfig(),
+        1e-4, None, 8,
+    )  # fmt: skip
+    kit = BridgePolicy().build_kit(
+        settings, Init(None, cfg, planner.state_dict(), None), torch.device("cpu"), False
     )
-    td = _explore(actor, random_obs(4))
+    td = _explore(kit.actor, random_obs(4))
     td[keys.ADVANTAGE] = torch.randn(4, 1)
     td[keys.VALUE_TARGET] = torch.randn(4, 1)
-    out = _loss(actor, il_coef=0.0)(td)
-    name = decision_name(actor.planner.gen.anchor.decisions)
-    assert [name(j) for j in range(out["approx_kl"].numel())] == names
+    out = kit.loss(td)
+    assert [kit.decision(j) for j in range(out["approx_kl"].numel())] == names
 
 
 def test_il_term_is_added_and_frozen_reference_stays_put():
