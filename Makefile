@@ -33,8 +33,9 @@ format: setup
 
 # pytest exits 5 when it collects no test, which fails this target: an empty run never passes.
 # Two pytest processes, one torch thread each (tests/conftest.py): 11 min on 2 cores, not 21-22.
+# loadgroup keeps tests/test_ray.py's tests on one process, beside the one Ray head they share.
 test: setup lint
-	$(BIN)/pytest -q -n 2 -m "not expensive"
+	$(BIN)/pytest -q -n 2 --dist loadgroup -m "not expensive"
 
 # The main job: collect demonstrations, pretrain, fine-tune and evaluate (configs/quickstart.yaml).
 quickstart: setup

@@ -38,6 +38,10 @@ import ray
 
 ROOT = Path(__file__).resolve().parents[1]
 RAY = str(Path(sys.executable).parent / "ray")
+# One head serves the module, so its tests share one xdist worker (`make test` runs
+# --dist loadgroup): spread over two, each worker started a head and the first to finish ran
+# `ray stop --force`, which killed the other's head mid-test.
+pytestmark = pytest.mark.xdist_group("ray")
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +53,9 @@ def head() -> str:
         port = s.getsockname()[1]
     cmd = [RAY, "start", "--head", f"--port={port}", "--num-cpus=2", "--num-gpus=0",
            "--include-dashboard=false", "--disable-usage-stats"]  # fmt: skip
-    subprocess.run(cmd, check=True, capture_output=True, timeout=180)
+    started = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    if started.returncode:  # Ray says why on stderr; CalledProcessError would swallow it
+        pytest.fail(f"ray start --head failed ({started.returncode}):\n{started.stderr[-2000:]}")
     yield f"127.0.0.1:{port}"
     subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120)
 
