@@ -110,6 +110,19 @@ def test_a_bad_yaml_fails_in_one_line_naming_file_and_field(tmp_path, text, fiel
     assert cli.stderr.count("\n") == 1 and str(path) in cli.stderr and field in cli.stderr
 
 
+def test_a_file_is_read_anew_once_edited_and_each_load_is_its_own(tmp_path):
+    # scenarios are kept by their text (planning a sweep reads each file hundreds of times)
+    path = _write(tmp_path, "edited", "reward:\n  collision: -5.0\n")
+    first = load_scenario(str(path))
+    first.reward.collision = 123.0  # a caller's change stays in its own copy
+    assert load_scenario(str(path)).reward.collision == -5.0
+    path.write_text("reward:\n  collision: -6.0\n")  # the same size, within one clock tick
+    assert load_scenario(str(path)).reward.collision == -6.0
+    path.write_bytes(b"reward:\n  collision: \xff\n")
+    with pytest.raises(ScenarioError, match=f"^{path}: not UTF-8 text"):
+        load_scenario(str(path))
+
+
 def test_a_path_may_not_reuse_a_built_in_name(tmp_path):
     with pytest.raises(ScenarioError, match="built-in family"):
         load_scenario(str(_write(tmp_path, "clear", "role: demo\n")))
