@@ -211,8 +211,8 @@ def run_lockstep(
     after task i's last step, before its env is reused (its frames, when recorded, are whole).
     """
     free: dict[tuple[str, bool], list[PlanEnv]] = {}
-    # each family's YAML read once: a pool builds up to POOL envs per family, and reading
-    # and checking the scenario was 97 % of an env's making under cProfile (59 ms of 61)
+    # every family loaded, and so checked, before the first episode; a pool then builds up to
+    # POOL envs per family from its one copy
     scenarios = {family: load_scenario(family) for family in {task[0] for task in tasks}}
     results: dict[int, EpisodeMetrics] = {}  # task index -> its metrics
     running: dict[int, tuple[PlanEnv, np.ndarray]] = {}  # task index -> its env, last obs

@@ -29,6 +29,7 @@ are only evaluated. How to write one: docs/scenarios.md.
 from __future__ import annotations
 
 import copy
+import functools
 import io
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -211,12 +212,6 @@ def _is_path(spec: str | Path) -> bool:
     return Path(spec).suffix in (".yaml", ".yml")
 
 
-# (file stem, file text) -> its scenario: omegaconf's schema merge costs 50-110 ms a file, and
-# planning a sweep reads the same few files hundreds of times (a stage key holds its families).
-# Keyed on the text, so an edited file is read anew; only well-formed files are kept.
-_PARSED: dict[tuple[str, str], ScenarioConfig] = {}
-
-
 def _read(path: Path) -> ScenarioConfig:
     """The scenario of one YAML file, named by its stem; errors name the file and the field."""
     if not path.is_file():
@@ -225,12 +220,13 @@ def _read(path: Path) -> ScenarioConfig:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    key = (path.stem, text)
-    if key not in _PARSED:
-        _PARSED[key] = _parse(path, text)
-    return copy.deepcopy(_PARSED[key])  # a caller may change its copy
+    return copy.deepcopy(_parse(path, text))  # a caller may change its copy
 
 
+# Kept by the file's text, so an edited file is read anew (errors are never kept): omegaconf's
+# schema merge costs about 40 ms a file (0.2 ms a cached read), and planning a sweep reads the
+# same few files hundreds of times, since a stage key holds its families' definitions.
+@functools.lru_cache(maxsize=256)
 def _parse(path: Path, text: str) -> ScenarioConfig:
     """``_read`` of ``text``, the contents of ``path``."""
     try:
