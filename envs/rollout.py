@@ -10,8 +10,9 @@ worker process calls it once, so a learned planner loads its checkpoint once per
 run with one torch thread: two processes on two cores is the fast configuration here, more
 threads oversubscribe the CPU. The calling process is one of the workers, and every worker
 claims its next episode from a shared counter when one of its own ends: a spawned worker's
-start-up (5 s of imports) then costs one core those seconds instead of stalling the run, and
-the workers finish together whatever their episodes' lengths.
+start-up (5 s of imports) then costs one core those seconds instead of stalling the run, the
+workers finish together whatever their episodes' lengths, and an evaluation of a few episodes,
+which the calling process finishes before a worker has started, does not wait for one.
 
 Episodes are (family, seed) pairs, a family given by name or scenario YAML path and reported by
 name: the first ``episodes`` seeds of ``seed_stage``'s range (envs.seeds) for every family, so
@@ -37,6 +38,7 @@ from typing import Protocol
 import imageio.v3 as iio
 import numpy as np
 import torch
+from PIL import Image
 
 from envs.errors import worker_errors
 from envs.metrics import EpisodeMetrics, aggregate
@@ -79,10 +81,41 @@ def write_gif(
     """frames: control-step frames (H, W, 3) -> a looping GIF of every ``every``-th one,
     GIF_FRAME_MS each (``every=1`` for frames already picked); ``last_ms`` [ms] holds the last
     frame longer, so the end is seen before the loop restarts."""
-    picked = np.stack(frames[::every])
+    picked = frames[::every]
     durations = [GIF_FRAME_MS] * len(picked)
     durations[-1] = max(durations[-1], last_ms)
-    iio.imwrite(path, picked, duration=durations, loop=0)
+    palette = _palette(picked)
+    if palette is None:  # Pillow quantizes each frame (lossy, 4x slower)
+        iio.imwrite(path, np.stack(picked), duration=durations, loop=0)
+        return
+    colours, index = palette
+    images = [Image.fromarray(index[_packed(frame)], "P") for frame in picked]
+    for image in images:
+        image.putpalette(colours.tobytes())
+    images[0].save(path, save_all=True, append_images=images[1:], duration=durations, loop=0)
+
+
+def _packed(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 -> (H, W) uint32 colour codes 0xRRGGBB."""
+    rgb = frame.astype(np.uint32)
+    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+
+
+def _palette(frames: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(palette (k, 3) uint8, colour code -> palette index) of frames with at most 256
+    colours in all, else None. A rendered scene holds a few dozen, its labels' antialiased
+    text a few hundred at most: one exact palette for every frame saves Pillow's
+    quantization of each (8.7 -> 2.5 s for a report's 191 frames of 546 x 800)."""
+    seen = np.zeros(1 << 24, dtype=bool)
+    for frame in frames:
+        seen[_packed(frame)] = True
+    codes = np.flatnonzero(seen)
+    if len(codes) > 256:
+        return None
+    index = np.zeros(1 << 24, dtype=np.uint8)
+    index[codes] = np.arange(len(codes))
+    colours = np.stack([codes >> 16, (codes >> 8) & 255, codes & 255], axis=-1).astype(np.uint8)
+    return colours, index
 
 
 def record_episode(
@@ -297,7 +330,9 @@ def evaluate_episodes(
 
             own = claimed(len(tasks), counter, before=raise_a_workers_error)
             results = _run_tasks(planner_factory, control_steps, video, tasks, own)
-            results += [m for part in spawned for m in part.get()]
+            if len(results) < len(tasks):  # the rest were claimed by spawned workers
+                results += [m for part in spawned for m in part.get()]
+            # else none was: leaving the pool ends the workers' start-ups unwaited for
     order = {family_name(f): i for i, f in enumerate(families)}
     return sorted(results, key=lambda m: (order[m.family], m.seed))
 

@@ -80,6 +80,27 @@ def _broken_planner():
     raise ValueError("no planner here\nsecond line")
 
 
+def _planner_slow_to_start_in_a_spawned_worker():
+    if mp.parent_process() is not None:
+        import time
+
+        time.sleep(600)
+    return keep_planner()
+
+
+def test_an_evaluation_the_caller_finishes_alone_does_not_wait_for_its_workers():
+    """A spawned worker's start-up (5-7 s of imports) outlasts a few episodes: when the calling
+    process has claimed every task, the run ends without waiting for the worker to start."""
+    import time
+
+    start = time.monotonic()
+    metrics = evaluate_episodes(
+        _planner_slow_to_start_in_a_spawned_worker, ["clear"], episodes=2, workers=2
+    )
+    assert [m.seed for m in metrics] == seeds("eval", 2)
+    assert time.monotonic() - start < 120
+
+
 def test_a_worker_error_stops_the_evaluation_at_once_in_one_line():
     """An exception in an evaluation worker ends the run with its first line (a pool's starmap
     would wait for every other worker's episodes first)."""

@@ -16,6 +16,7 @@ from torch.utils.tensorboard import SummaryWriter
 
 from envs.baselines import eager_planner, expert_planner
 from envs.metrics import EpisodeMetrics
+from envs.rollout import write_gif
 from envs.seeds import seeds
 from envs.wrappers import PLAN_COLOR, draw_path, make_plan_env
 from rl_bridge.checkpoint import Checkpoint, save_checkpoint
@@ -132,6 +133,20 @@ def test_episode_gif_of_two_planners_on_a_seed_where_they_differ(tmp_path):
     lengths = [round(float(o.split()[-2]) * 10) + 1 for _, o in g.outcomes]  # 10 Hz control
     assert gif.shape == (len(gif_times(lengths)), 2 * (LABEL_HEIGHT + 160), 800, 3)
     assert Image.open(g.still).size == (800, 2 * (LABEL_HEIGHT + 160))
+
+
+def test_a_gif_of_few_colours_keeps_every_pixel_and_one_of_many_is_still_written(tmp_path):
+    rng = np.random.default_rng(0)
+    palette = rng.integers(0, 256, (200, 3), dtype=np.uint8)
+    frames = [palette[rng.integers(0, 200, (12, 20))] for _ in range(5)]
+    write_gif(tmp_path / "few.gif", frames, every=2, last_ms=900)
+    assert (iio.imread(tmp_path / "few.gif", index=None) == np.stack(frames[::2])).all()
+    with Image.open(tmp_path / "few.gif") as gif:
+        gif.seek(gif.n_frames - 1)
+        assert gif.info["duration"] == 900
+    noise = [rng.integers(0, 256, (12, 20, 3), dtype=np.uint8) for _ in range(3)]
+    write_gif(tmp_path / "many.gif", noise, every=1)  # 720 colours: Pillow quantizes each
+    assert iio.imread(tmp_path / "many.gif", index=None).shape == (3, 12, 20, 3)
 
 
 def test_episode_gif_falls_back_to_the_first_seed(tmp_path):
