@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import importlib
-import subprocess
+import runpy
 import sys
 from pathlib import Path
 
@@ -25,9 +25,12 @@ def test_there_are_scripts():
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=[s.name for s in SCRIPTS])
-def test_script_help(script):
-    result = subprocess.run(
-        [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120
-    )
-    assert result.returncode == 0, result.stderr
-    assert "usage:" in result.stdout
+def test_script_help(script, monkeypatch, capsys):
+    """``python scripts/X.py --help``, run as ``__main__`` in this process: a process of its own
+    paid 7-13 s of imports a script (the scripts themselves run as processes elsewhere:
+    test_pipeline, test_resume_cli, test_reliability)."""
+    monkeypatch.setattr(sys, "argv", [str(script), "--help"])
+    with pytest.raises(SystemExit) as exited:
+        runpy.run_path(str(script), run_name="__main__")
+    assert exited.value.code == 0
+    assert "usage:" in capsys.readouterr().out
