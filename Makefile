@@ -33,7 +33,9 @@ format: setup
 
 # pytest exits 5 when it collects no test, which fails this target: an empty run never passes.
 # Two pytest processes, one torch thread each (tests/conftest.py): 11 min on 2 cores, not 21-22.
-# loadgroup keeps tests/test_ray.py's tests on one process, beside the one Ray head they share.
+# loadgroup keeps the tests of a module marked xdist_group on one process: tests/test_ray.py's
+# beside the one Ray head they share, and those of each module with module-scoped fixtures
+# (a tiny sweep, pipeline, dataset), which each process would otherwise build again.
 test: setup lint
 	$(BIN)/pytest -q -n 2 --dist loadgroup -m "not expensive"
 

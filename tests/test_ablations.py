@@ -26,6 +26,9 @@ from rl_bridge.train.finetune import FinetuneConfig, finetune
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 from rl_bridge.trajectory import PLAN_SPACES, Normalizer, geometric_to_temporal, split_plan
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("ablations")
+
 ROOT = Path(__file__).resolve().parents[1]
 FULL = VPDiffusionSchedule(beta_d=19.9, beta_min=0.1)
 # (plan space, generator) of every variant; full diffusion needs a schedule that reaches N(0, I)

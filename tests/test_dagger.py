@@ -17,6 +17,9 @@ from rl_bridge.data import DemoDataset, write_dataset
 from rl_bridge.errors import ConfigError
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("dagger")
+
 DEMO_META = {"families": ["clear", "parked"], "seeds": [0, 9], "config": {"control_steps": 5}}
 
 

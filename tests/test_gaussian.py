@@ -29,6 +29,9 @@ from rl_bridge.gaussian import (
 from rl_bridge.nets import NetConfig
 from rl_bridge.report import read_scalars
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("gaussian")
+
 NET = NetConfig(d_model=16, heads=2, time_features=8, critic_hidden=8)
 
 

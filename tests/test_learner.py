@@ -19,6 +19,9 @@ from rl_bridge.train.collection import open_collector, sync_weights
 from rl_bridge.train.common import resolve_device
 from rl_bridge.train.finetune import FinetuneConfig, build_learner, check_config
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("learner")
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

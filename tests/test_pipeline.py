@@ -9,6 +9,9 @@ from pathlib import Path
 import pytest
 from cli import run_script as _run
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("pipeline")
+
 
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory) -> Path:

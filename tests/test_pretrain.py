@@ -15,6 +15,9 @@ from rl_bridge.errors import CheckpointError, ConfigError, DatasetError
 from rl_bridge.policy import BridgePlanner
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("pretrain")
+
 TINY = [
     *TINY_PLANNER,
     "optim.batch_size=32",

@@ -39,6 +39,9 @@ from rl_bridge.policy import BridgePlanner
 from rl_bridge.train.common import NonFiniteLossError
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("reliability")
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY_PRETRAIN = "configs/tiny/pretrain.yaml"
 TINY_FINETUNE = "configs/tiny/finetune.yaml"

@@ -15,6 +15,9 @@ from envs.plan import N_PATH_POINTS, PATH_ARC, PLAN_DIM, join_plan
 from envs.scenario import FAMILIES
 from envs.wrappers import PLAN_HIGH, PLAN_LOW, PlanEnv, make_plan_env
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("reliability-env")
+
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)  # NaN, +-inf, +-1e308, subnormals
 FINITE = st.floats(-1e6, 1e6)
 SPEED = st.sampled_from([0.0, -0.1, -30.0, -1e9, 1e9, 1e300])  # zero, negative, absurd [m/s]

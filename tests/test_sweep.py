@@ -29,6 +29,9 @@ from rl_bridge.sweep.ledger import record as ledger_record
 from rl_bridge.sweep.local import sweep_status
 from rl_bridge.sweep.plan import _content
 
+# the module-scoped fixtures are built once per process: its tests share one xdist worker
+pytestmark = pytest.mark.xdist_group("sweep")
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "sweeps" / "tiny.yaml"
 
