@@ -85,7 +85,7 @@ def write_gif(
     durations = [GIF_FRAME_MS] * len(picked)
     durations[-1] = max(durations[-1], last_ms)
     palette = _palette(picked)
-    if palette is None:  # Pillow quantizes each frame (lossy, 4x slower)
+    if palette is None:  # Pillow quantizes each frame (lossy, 3.6x slower)
         iio.imwrite(path, np.stack(picked), duration=durations, loop=0)
         return
     colours, index = palette
@@ -103,9 +103,9 @@ def _packed(frame: np.ndarray) -> np.ndarray:
 
 def _palette(frames: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
     """(palette (k, 3) uint8, colour code -> palette index) of frames with at most 256
-    colours in all, else None. A rendered scene holds a few dozen, its labels' antialiased
-    text a few hundred at most: one exact palette for every frame saves Pillow's
-    quantization of each (8.7 -> 2.5 s for a report's 191 frames of 546 x 800)."""
+    colours in all, else None. A rendered scene holds a few dozen, a report's labelled panels
+    about 200 (214 in the tiny quickstart's): one exact palette for every frame saves Pillow's
+    quantization of each (8.7 -> 2.4 s for that report's 191 frames of 546 x 800)."""
     seen = np.zeros(1 << 24, dtype=bool)
     for frame in frames:
         seen[_packed(frame)] = True
