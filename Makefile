@@ -32,7 +32,7 @@ format: setup
 	$(BIN)/ruff format .
 
 # pytest exits 5 when it collects no test, which fails this target: an empty run never passes.
-# Two pytest processes, one torch thread each (tests/conftest.py): 12 min on 2 cores (2026-12-24).
+# Two pytest processes, one torch thread each (tests/conftest.py): 12-14 min on 2 cores (2026-12-24).
 # loadgroup keeps the tests of a module marked xdist_group on one process: tests/test_ray.py's
 # beside the one Ray head they share, and those of each module with module-scoped fixtures
 # (a tiny sweep, pipeline, dataset), which each process would otherwise build again.
