@@ -84,38 +84,36 @@ def write_gif(
     picked = frames[::every]
     durations = [GIF_FRAME_MS] * len(picked)
     durations[-1] = max(durations[-1], last_ms)
-    palette = _palette(picked)
-    if palette is None:  # Pillow quantizes each frame (lossy, 3.6x slower)
+    indexed = _indexed(picked)
+    if indexed is None:  # Pillow quantizes each frame (lossy, 3.6x slower)
         iio.imwrite(path, np.stack(picked), duration=durations, loop=0)
         return
-    colours, index = palette
-    images = [Image.fromarray(index[_packed(frame)], "P") for frame in picked]
+    colours, indices = indexed
+    images = [Image.fromarray(index, "P") for index in indices]
     for image in images:
         image.putpalette(colours.tobytes())
     images[0].save(path, save_all=True, append_images=images[1:], duration=durations, loop=0)
 
 
-def _packed(frame: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 -> (H, W) uint32 colour codes 0xRRGGBB."""
-    rgb = frame.astype(np.uint32)
-    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
-
-
-def _palette(frames: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
-    """(palette (k, 3) uint8, colour code -> palette index) of frames with at most 256
-    colours in all, else None. A rendered scene holds a few dozen, a report's labelled panels
-    about 200 (214 in the tiny quickstart's): one exact palette for every frame saves Pillow's
-    quantization of each (8.7 -> 2.4 s for that report's 191 frames of 546 x 800)."""
-    seen = np.zeros(1 << 24, dtype=bool)
+def _indexed(frames: Sequence[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]] | None:
+    """(palette (k, 3) uint8, each frame's (H, W) uint8 palette indices) of frames with at most
+    256 colours in all, else None. A rendered scene holds a few dozen, a report's labelled
+    panels about 200 (214 in the tiny quickstart's): one exact palette for every frame saves
+    Pillow's quantization of each (8.7 -> 2.4 s for that report's 191 frames of 546 x 800)."""
+    codes = []  # each frame's colours as 0xRRGGBB
     for frame in frames:
-        seen[_packed(frame)] = True
-    codes = np.flatnonzero(seen)
-    if len(codes) > 256:
+        rgb = frame.astype(np.uint32)
+        codes.append((rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2])
+    seen = np.zeros(1 << 24, dtype=bool)
+    for code in codes:
+        seen[code] = True
+    palette = np.flatnonzero(seen)
+    if len(palette) > 256:
         return None
     index = np.zeros(1 << 24, dtype=np.uint8)
-    index[codes] = np.arange(len(codes))
-    colours = np.stack([codes >> 16, (codes >> 8) & 255, codes & 255], axis=-1).astype(np.uint8)
-    return colours, index
+    index[palette] = np.arange(len(palette))
+    colours = np.stack([palette >> 16, (palette >> 8) & 255, palette & 255], -1).astype(np.uint8)
+    return colours, [index[code] for code in codes]
 
 
 def record_episode(
