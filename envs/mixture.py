@@ -13,11 +13,9 @@ from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
-import torch
-from torchrl.envs import GymWrapper
 
 from envs.scenario import load_scenario, with_reward
-from envs.wrappers import InfoReader, PlanEnv, make_plan_env
+from envs.wrappers import PlanEnv, make_plan_env
 
 
 def family_of_seed(seed: int, weights: np.ndarray) -> int:
@@ -76,21 +74,3 @@ class FamilyMixEnv(gym.Env):
     def close(self) -> None:
         for env in self.envs:
             env.close()
-
-
-def make_mixed_torchrl_env(
-    families: Sequence[str],
-    weights: Sequence[float],
-    seed: int | None = None,
-    control_steps: int = 5,
-    episode_seeds: Sequence[int] | None = None,
-    device: str | torch.device = "cpu",
-    reward: dict[str, float] | None = None,
-) -> GymWrapper:
-    """torchrl env over a family mixture, with the same specs and info as `make_torchrl_env`."""
-    mix = FamilyMixEnv(families, weights, control_steps, episode_seeds, reward)
-    env = GymWrapper(mix, device=device)
-    env.set_info_dict_reader(InfoReader())
-    if seed is not None:
-        env.set_seed(seed)
-    return env

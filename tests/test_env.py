@@ -8,20 +8,32 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 from highway_env.envs.common.action import ContinuousAction
 from highway_env.road.lane import StraightLane
 from highway_env.road.road import Road, RoadNetwork
+from tensordict import TensorDictBase
+from torchrl.envs import GymWrapper, RewardSum, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 import envs
 from envs.action import CheckedContinuousAction
+from envs.batch import PlanEnvBatch
 from envs.expert import Expert
+from envs.mixture import FamilyMixEnv
 from envs.overtaking import OvertakingEnv
 from envs.road import AxisLaneNetwork, two_lane_road
 from envs.scenario import FAMILIES, ScenarioConfig, load_scenario
 from envs.seeds import SEED_RANGES, check_disjoint, seeds
-from envs.wrappers import INFO_SPEC_KEYS, REWARD_TERMS, make_plan_env, make_torchrl_env
+from envs.wrappers import (
+    INFO_SPEC_KEYS,
+    REWARD_TERMS,
+    InfoReader,
+    fallback_plan,
+    make_plan_env,
+    make_torchrl_env,
+)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -243,3 +255,56 @@ def test_checked_action_is_highway_envs_on_any_action():
         assert env.action_type.get_action(a) == ContinuousAction.get_action(env.action_type, a)
     with pytest.raises(ValueError, match="finite"):
         env.action_type.get_action(np.array([np.nan, 0.0], dtype=np.float32))
+
+
+def _family_mix(i: int) -> FamilyMixEnv:
+    first = seeds("rl_train", 1, offset=40 * i)[0]
+    return FamilyMixEnv(
+        ["oncoming", "abort-wide", "clear", "parked", "stop-and-go"],
+        [0.35, 0.35, 0.05, 0.05, 0.2],
+        episode_seeds=range(first + 1, first + 40),
+    )
+
+
+def _gym_wrapped(i: int) -> GymWrapper:
+    env = GymWrapper(_family_mix(i))
+    env.set_info_dict_reader(InfoReader())
+    env.set_seed(seeds("rl_train", 1, offset=40 * i)[0])
+    return env
+
+
+def test_a_plan_env_batch_steps_as_torchrl_serial_env_of_gym_wrappers_does():
+    """Bit for bit, through episode ends and partial resets: fine-tuning's recorded runs
+    depend on it (PlanEnvBatch replaced that stack in the collector's workers)."""
+    n = 3
+    serial = TransformedEnv(
+        SerialEnv(n, [functools.partial(_gym_wrapped, i) for i in range(n)]), RewardSum()
+    )
+    mixes = [_family_mix(i) for i in range(n)]
+    for i, env in enumerate(mixes):
+        env.reset(seed=seeds("rl_train", 1, offset=40 * i)[0])
+    batch = TransformedEnv(PlanEnvBatch(mixes), RewardSum())
+    check_env_specs(PlanEnvBatch([_family_mix(i) for i in range(n)]))
+    for spec in ("full_observation_spec", "full_action_spec", "full_reward_spec", "full_done_spec"):
+        assert getattr(serial, spec) == getattr(batch, spec), spec
+
+    def assert_same(a: TensorDictBase, b: TensorDictBase) -> None:
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in a.keys(True, True):
+            assert a[key].dtype == b[key].dtype and torch.equal(a[key], b[key]), key
+
+    generator = torch.Generator().manual_seed(0)
+    straight = torch.as_tensor(fallback_plan(15.0))
+    spread = torch.tensor([0.0, 2.0] * 10 + [4.0])
+    a, b = serial.reset(), batch.reset()
+    assert_same(a, b)
+    ended = 0
+    for _ in range(80):
+        plans = straight + spread * torch.randn(n, 21, generator=generator)
+        a["action"], b["action"] = plans, plans.clone()
+        out_a, a = serial.step_and_maybe_reset(a)
+        out_b, b = batch.step_and_maybe_reset(b)
+        assert_same(out_a, out_b)
+        assert_same(a, b)
+        ended += int(out_a["next", "done"].sum())
+    assert ended >= 2 * n  # the episodes ended and were reset, some while others ran on

@@ -27,10 +27,11 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import BaseCollector, Collector, MultiSyncCollector
-from torchrl.envs import EnvBase, RewardSum, SerialEnv, TransformedEnv
+from torchrl.envs import EnvBase, RewardSum, TransformedEnv
 from torchrl.record.loggers import TensorboardLogger
 
-from envs.mixture import make_mixed_torchrl_env
+from envs.batch import PlanEnvBatch
+from envs.mixture import FamilyMixEnv
 from envs.scenario import family_name
 from envs.seeds import SEED_RANGES
 from rl_bridge import keys
@@ -111,17 +112,17 @@ def make_env(
     per_env = len(train) // n_envs
     offset = (seed * 7_919) % per_env
 
-    def one(i: int) -> EnvBase:
+    def one(i: int) -> FamilyMixEnv:
         first = train.start + i * per_env + offset
         seeds = range(first, train.start + (i + 1) * per_env)
-        return make_mixed_torchrl_env(
-            cfg.families, cfg.weights, seeds[0], cfg.control_steps, seeds[1:], reward=cfg.reward
-        )
+        env = FamilyMixEnv(cfg.families, cfg.weights, cfg.control_steps, seeds[1:], cfg.reward)
+        # an episode of the first seed, reset and left, as torchrl's GymWrapper.set_seed did
+        # when each env was one: every recorded run keeps its episodes
+        env.reset(seed=seeds[0])
+        return env
 
-    fns = [
-        functools.partial(one, worker * cfg.envs_per_worker + j) for j in range(cfg.envs_per_worker)
-    ]
-    return TransformedEnv(SerialEnv(cfg.envs_per_worker, fns), RewardSum())
+    envs = [one(worker * cfg.envs_per_worker + j) for j in range(cfg.envs_per_worker)]
+    return TransformedEnv(PlanEnvBatch(envs), RewardSum())
 
 
 class _RemoteCollector(Collector):
