@@ -3,6 +3,8 @@
 Public API (this package never imports ``rl_bridge``):
 - ``OvertakingEnv`` (envs.overtaking): the scenario env, 10 Hz control; ``load_scenario``.
 - ``PlanEnv`` / ``make_plan_env`` / ``make_torchrl_env`` (envs.wrappers): one plan per step.
+- ``FamilyMixEnv`` (envs.mixture) and ``PlanEnvBatch`` (envs.batch): a family mixture, and
+  several envs as one torchrl env, as the fine-tuning collectors step them.
 - ``Expert`` and the eager / keep baselines (envs.expert, envs.baselines).
 - ``evaluate`` (envs.rollout): multi-process closed-loop evaluation -> per-family metrics.
 - ``seeds`` / ``SEED_RANGES`` (envs.seeds): disjoint demo / RL-train / evaluation seeds.
