@@ -110,7 +110,7 @@ def bench_pretrain(batch: int | None = None, rounds: int = 10, warmup: int = 2) 
         for name, overrides in PRETRAIN_VARIANTS.items():
             planner = random_planner(load_config(PlannerConfig, None, overrides)).train()
             optimizer = torch.optim.AdamW(
-                planner.parameters(), lr=optim.lr, weight_decay=optim.weight_decay
+                planner.parameters(), lr=optim.lr, weight_decay=optim.weight_decay, foreach=True
             )
             obs = _observations(planner.cfg, batch, gen)
             plans = torch.randn(batch, PLAN_DIM, generator=gen)

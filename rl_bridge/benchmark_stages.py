@@ -117,7 +117,7 @@ def _pretrain_updates(updates: int = 40, frames: int = 8_192) -> Callable[[], fl
     cfg = PretrainConfig()
     warmup = ThreadTuner(cfg.threads, cfg.adapt_threads).probe_calls
     planner = random_planner(cfg.planner).train()
-    optimizer = torch.optim.AdamW(planner.parameters(), lr=cfg.optim.lr)
+    optimizer = torch.optim.AdamW(planner.parameters(), lr=cfg.optim.lr, foreach=True)
     gen = torch.Generator().manual_seed(0)
     batch = cfg.optim.batch_size
     obs = torch.randn(frames, cfg.planner.net.n_tokens, cfg.planner.net.n_features, generator=gen)

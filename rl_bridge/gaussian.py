@@ -175,7 +175,7 @@ def behaviour_cloning(
 ) -> list[float]:
     """``cfg.bc_epochs`` epochs of the median-plan regression over demonstration frames
     (observation, expert_plan); returns each epoch's mean loss."""
-    optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=0.0)
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=0.0, foreach=True)
     n = frames.batch_size[0]
     losses = []
     for _ in range(cfg.bc_epochs):

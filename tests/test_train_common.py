@@ -1,10 +1,13 @@
-"""Non-finite updates are skipped, counted, and stop the run after too many in a row."""
+"""Non-finite updates are skipped, counted, and stop the run after too many in a row; the
+multi-tensor AdamW step every loop uses is the single-tensor step's numbers."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
+from rl_bridge.benchmark import random_planner
+from rl_bridge.policy import PlannerConfig
 from rl_bridge.train.common import NonFiniteGuard, NonFiniteLossError, seed_everything
 
 
@@ -49,3 +52,27 @@ def test_groups_are_clipped_each_on_its_own():
     assert big[0].grad.norm() == pytest.approx(1.0, rel=1e-5)
     assert small[0].grad.norm() == pytest.approx(0.1 * 3**0.5, rel=1e-5), "left unscaled"
     assert guard.last_grad_norms == pytest.approx([100.0 * 3**0.5, 0.1 * 3**0.5], rel=1e-5)
+
+
+@pytest.mark.parametrize("weight_decay", [0.0, 0.01])
+def test_the_multi_tensor_adamw_step_is_the_single_tensor_step(weight_decay):
+    """Pretraining and fine-tuning take AdamW's foreach path for its speed (docs/speed.md): on
+    the CPU it must leave the weights and moments of every recorded run as they were."""
+    runs = []
+    for foreach in (False, True):
+        torch.manual_seed(0)  # the weights' draws
+        planner = random_planner(PlannerConfig())
+        params = list(planner.parameters())
+        half = len(params) // 2
+        groups = [{"params": params[:half], "lr": 1e-4}, {"params": params[half:], "lr": 3e-4}]
+        optimizer = torch.optim.AdamW(groups, weight_decay=weight_decay, foreach=foreach)
+        gen = torch.Generator().manual_seed(1)
+        for step in range(4):
+            for p in params:
+                p.grad = torch.randn(p.shape, generator=gen)
+            for group in optimizer.param_groups:  # as a scheduler moves it
+                group["lr"] *= 0.9 ** (step + 1)
+            optimizer.step()
+        moments = [t for p in params for t in optimizer.state[p].values()]
+        runs.append([p.detach().clone() for p in params] + moments)
+    assert all(torch.equal(a, b) for a, b in zip(*runs, strict=True))

@@ -36,7 +36,9 @@ def actor_optimizer(
         {"params": rest, "lr": lr},
         {"params": classifier, "lr": lr_classifier or lr},
     ]
-    return torch.optim.AdamW(groups, weight_decay=0.0)
+    # the multi-tensor step: on the CPU the same kernels tensor by tensor, so the same numbers,
+    # without the single-tensor loop's Python per tensor (docs/speed.md)
+    return torch.optim.AdamW(groups, weight_decay=0.0, foreach=True)
 
 
 def decision_name(decisions: int) -> Callable[[int], str]:

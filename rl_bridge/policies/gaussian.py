@@ -82,7 +82,7 @@ class GaussianBaseline(Policy):
             value,
             loss,
             list(policy.parameters()),
-            torch.optim.AdamW(policy.parameters(), lr=g.lr, weight_decay=0.0),
+            torch.optim.AdamW(policy.parameters(), lr=g.lr, weight_decay=0.0, foreach=True),
             lambda: {"gaussian": policy.state_dict()},
             lambda model: policy.load_state_dict(model["gaussian"]),
             {"policy": self.name, "net_config": to_dict(net), "gaussian_config": to_dict(g)},

@@ -42,7 +42,7 @@ class Learner:
         self.kit, self.optim, self.tuner, self.device = kit, optim, tuner, device
         self.critic = kit.critic
         self.critic_opt = torch.optim.AdamW(
-            self.critic.parameters(), lr=optim.lr_critic, weight_decay=0.0
+            self.critic.parameters(), lr=optim.lr_critic, weight_decay=0.0, foreach=True
         )
         self.gae = GAE(gamma=optim.gamma, lmbda=optim.lmbda, value_network=self.critic)
         self.buffer = ReplayBuffer(

@@ -290,7 +290,10 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     train, val = _frames(cfg)
     planner = _build(cfg, train)
     optimizer = torch.optim.AdamW(
-        planner.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay
+        planner.parameters(),
+        lr=cfg.optim.lr,
+        weight_decay=cfg.optim.weight_decay,
+        foreach=True,  # the multi-tensor step: the same numbers in half the time (docs/speed.md)
     )
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
         optimizer, T_0=cfg.optim.t0, T_mult=cfg.optim.t_mult
