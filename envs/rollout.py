@@ -31,7 +31,6 @@ import functools
 import itertools
 import multiprocessing as mp
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from multiprocessing.sharedctypes import Synchronized
 from pathlib import Path
 from typing import Protocol
 
@@ -40,6 +39,7 @@ import numpy as np
 import torch
 from PIL import Image
 
+from envs.claims import claimed, share_claims, worker_claims
 from envs.errors import worker_errors
 from envs.metrics import EpisodeMetrics, aggregate
 from envs.scenario import FAMILIES, family_name, load_scenario
@@ -132,31 +132,6 @@ def record_episode(
         env.close()
 
 
-_claims: Synchronized | None = None  # a pool worker's share of the task counter
-
-
-def _share_claims(counter: Synchronized) -> None:
-    """Pool initializer: a synchronized value reaches a spawned worker only at its start."""
-    global _claims
-    _claims = counter
-
-
-def claimed(
-    n: int, counter: Synchronized, before: Callable[[], None] = lambda: None
-) -> Iterator[int]:
-    """Task indices below n, each yielded to exactly one of the processes sharing ``counter``.
-
-    before() runs ahead of every claim: the calling process checks its pool workers there."""
-    while True:
-        before()
-        with counter.get_lock():
-            i = counter.value
-            counter.value += 1
-        if i >= n:
-            return
-        yield i
-
-
 @contextlib.contextmanager
 def torch_threads(n: int) -> Iterator[None]:
     """torch at n threads inside, the caller's count back after: one plan at a time is fastest
@@ -189,9 +164,7 @@ def _pool_worker(
     video_dir: str | None,
     tasks: Sequence[tuple[str, int, bool]],
 ) -> list[EpisodeMetrics]:
-    assert _claims is not None, "a pool worker starts through _share_claims"
-    own = claimed(len(tasks), _claims)
-    return _run_tasks(planner_factory, control_steps, video_dir, tasks, own)
+    return _run_tasks(planner_factory, control_steps, video_dir, tasks, worker_claims(len(tasks)))
 
 
 def _run_planner(
@@ -316,7 +289,7 @@ def evaluate_episodes(
         counter = ctx.Value("i", 0)
         work = functools.partial(_pool_worker, planner_factory, control_steps, video, tasks)
         with (
-            ctx.Pool(workers - 1, initializer=_share_claims, initargs=(counter,)) as pool,
+            ctx.Pool(workers - 1, initializer=share_claims, initargs=(counter,)) as pool,
             worker_errors("an evaluation worker"),
         ):
             spawned = [pool.apply_async(work) for _ in range(workers - 1)]

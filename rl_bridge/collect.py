@@ -17,6 +17,7 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from envs import FAMILIES
+from envs.claims import claimed, share_claims, worker_claims
 from envs.errors import worker_errors
 from envs.expert import Expert
 from envs.plan import N_PATH_POINTS
@@ -133,11 +134,55 @@ def record_expert_episode(
     }
 
 
-def _record_episode(task: tuple[str, int, int, PerturbConfig]) -> dict[str, np.ndarray | bool]:
-    """Worker: one task of ``collect_demos``."""
-    torch.set_num_threads(1)
+def _record_task(task: tuple[str, int, int, PerturbConfig]) -> dict[str, np.ndarray | bool]:
     family, seed, control_steps, perturb = task
     return record_expert_episode(family, seed, control_steps, perturb)
+
+
+def _record_claimed(tasks: list[tuple[str, int, int, PerturbConfig]]) -> dict[int, dict]:
+    """Pool worker: the episodes of the tasks it claims, by task index."""
+    torch.set_num_threads(1)
+    return {i: _record_task(tasks[i]) for i in worker_claims(len(tasks))}
+
+
+def record_episodes(
+    tasks: list[tuple[str, int, int, PerturbConfig]], workers: int
+) -> list[dict[str, np.ndarray | bool]]:
+    """Every task's episode, in task order, over ``workers`` processes: this one and
+    ``workers - 1`` spawned, each claiming its next task (envs.claims), so a collection of a few
+    episodes ends before a worker has started, and does not wait for one."""
+    episodes: dict[int, dict] = {}
+    bar = tqdm(total=len(tasks), desc="demos", unit="ep")
+    if workers <= 1:
+        for i, task in enumerate(tasks):
+            episodes[i] = _record_task(task)
+            bar.update()
+        bar.close()
+        return [episodes[i] for i in range(len(tasks))]
+    ctx = mp.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    with (
+        ctx.Pool(workers - 1, initializer=share_claims, initargs=(counter,)) as pool,
+        worker_errors("a demonstration worker"),
+    ):
+        spawned = [pool.apply_async(_record_claimed, (tasks,)) for _ in range(workers - 1)]
+
+        def raise_a_workers_error() -> None:  # so that it ends the run at once
+            for part in spawned:
+                if part.ready() and not part.successful():
+                    part.get()
+
+        for i in claimed(len(tasks), counter, before=raise_a_workers_error):
+            episodes[i] = _record_task(tasks[i])
+            bar.n = min(counter.value, len(tasks))  # claimed by any process: started or done
+            bar.refresh()
+        if len(episodes) < len(tasks):  # the rest were claimed by spawned workers
+            for part in spawned:
+                episodes.update(part.get())
+        # else none was: leaving the pool ends the workers' start-ups unwaited for
+    bar.n = len(tasks)
+    bar.close()
+    return [episodes[i] for i in range(len(tasks))]
 
 
 class FrameBuilder:
@@ -230,19 +275,12 @@ def collect_demos(cfg: CollectConfig) -> Path:
     frames = FrameBuilder(cfg.filter, np.random.default_rng(cfg.seed))
     successes = dict.fromkeys(cfg.families, 0)
     plans, held_back = dict.fromkeys(cfg.families, 0), dict.fromkeys(cfg.families, 0)
-    with (
-        mp.get_context("spawn").Pool(cfg.workers) as pool,
-        worker_errors("a demonstration worker"),
-    ):
-        episodes = pool.imap(_record_episode, tasks, chunksize=4)
-        for task, ep in tqdm(
-            zip(tasks, episodes, strict=True), total=len(tasks), desc="demos", unit="ep"
-        ):
-            family, seed = task[:2]
-            successes[family] += ep["success"]
-            plans[family] += len(ep["expert_plan"])
-            held_back[family] += ep["held_back"]
-            frames.add(ep, family, seed)
+    for task, ep in zip(tasks, record_episodes(tasks, cfg.workers), strict=True):
+        family, seed = task[:2]
+        successes[family] += ep["success"]
+        plans[family] += len(ep["expert_plan"])
+        held_back[family] += ep["held_back"]
+        frames.add(ep, family, seed)
     totals = frames.stats
     meta = {
         "config": to_dict(cfg),

@@ -10,7 +10,7 @@ import torch
 from synthetic import TINY_PLANNER, demo_frames
 
 from rl_bridge.checkpoint import load_checkpoint
-from rl_bridge.collect import PerturbConfig, _record_episode
+from rl_bridge.collect import PerturbConfig, record_expert_episode
 from rl_bridge.config import load_config
 from rl_bridge.dagger import DaggerConfig, _relabel, dagger, round_seeds
 from rl_bridge.data import DemoDataset, write_dataset
@@ -54,7 +54,7 @@ def _cfg(demos: Path, planner: Path, out: Path, *extra: str) -> DaggerConfig:
 def test_expert_driven_rollouts_are_the_demonstrations(planner):
     """With the expert executing every step, a relabelled rollout is the expert's own episode."""
     rollout = _relabel(str(planner), [("clear", 3)], 5, expert_prob=1.0)[0]
-    demo = _record_episode(("clear", 3, 5, PerturbConfig(prob=0.0)))
+    demo = record_expert_episode("clear", 3, 5, PerturbConfig(prob=0.0))
     for key in ("observation", "expert_plan", "temporal"):
         np.testing.assert_array_equal(rollout[key], demo[key])
     assert rollout["success"] == demo["success"]
@@ -64,7 +64,7 @@ def test_planner_driven_rollouts_leave_the_expert_states(planner):
     """The point of aggregation: the planner's states differ from the expert's episode, and the
     labels are still the expert's plans for those states."""
     rollout = _relabel(str(planner), [("clear", 3)], 5, expert_prob=0.0)[0]
-    demo = _record_episode(("clear", 3, 5, PerturbConfig(prob=0.0)))
+    demo = record_expert_episode("clear", 3, 5, PerturbConfig(prob=0.0))
     n = min(len(rollout["observation"]), len(demo["observation"]))
     assert not np.allclose(rollout["observation"][:n], demo["observation"][:n])
     np.testing.assert_array_equal(rollout["observation"][0], demo["observation"][0])

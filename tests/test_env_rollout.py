@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from synthetic import random_obs
 
-from envs import rollout
+from envs import claims, rollout
 from envs.baselines import keep_planner
 from envs.metrics import SUMMARY_KEYS
 from envs.rollout import evaluate, evaluate_episodes
@@ -58,16 +58,16 @@ def test_pooled_evaluation_plans_each_episode_as_if_it_ran_alone(tmp_path, monke
     tasks = [(f, seed, False) for f in ("clear", "parked") for seed in seeds("eval", 3)]
     ctx = mp.get_context("spawn")
     counter = ctx.Value("i", 0)
-    with ctx.Pool(1, initializer=rollout._share_claims, initargs=(counter,)) as pool:
+    with ctx.Pool(1, initializer=claims.share_claims, initargs=(counter,)) as pool:
         child = pool.apply(rollout._pool_worker, (factory, 5, None, tasks))
     assert child == pooled
 
 
 def test_processes_sharing_a_counter_claim_every_task_once():
     counter = mp.get_context("spawn").Value("i", 0)
-    first, second = rollout.claimed(7, counter), rollout.claimed(7, counter)
-    claims = [next(first), next(second), next(second), *first, *second]
-    assert sorted(claims) == list(range(7)) and claims[:3] == [0, 1, 2]
+    first, second = claims.claimed(7, counter), claims.claimed(7, counter)
+    taken = [next(first), next(second), next(second), *first, *second]
+    assert sorted(taken) == list(range(7)) and taken[:3] == [0, 1, 2]
 
 
 def _planner_broken_in_a_spawned_worker():
