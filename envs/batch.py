@@ -46,6 +46,11 @@ class PlanEnvBatch(EnvBase):
         self.full_reward_spec = Composite(reward=Unbounded(shape=(1,)), shape=()).expand(n)
         done = {key: Categorical(2, (1,), dtype=torch.bool) for key in _DONE_KEYS}
         self.full_done_spec = Composite(done, shape=()).expand(n)
+        # what a row that a partial reset leaves holds (torchrl keeps the input's values there)
+        self._blank = (
+            np.zeros(obs.shape, dtype=np.float32),
+            dict.fromkeys(INFO_SPEC_KEYS, 0) | {"rewards": dict.fromkeys(REWARD_TERMS, 0)},
+        )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         plans = tensordict.get("action").numpy()
@@ -66,10 +71,8 @@ class PlanEnvBatch(EnvBase):
         mask = tensordict.get("_reset", None) if tensordict is not None else None
         rows = range(len(self.envs)) if mask is None else mask.reshape(-1).nonzero()[:, 0].tolist()
         resets = {i: self.envs[i].reset(**kwargs) for i in rows}
-        blank_obs = np.zeros(self.envs[0].observation_space.shape, dtype=np.float32)
-        blank_info = dict.fromkeys(INFO_SPEC_KEYS, 0) | {"rewards": dict.fromkeys(REWARD_TERMS, 0)}
         observations, infos = zip(
-            *(resets.get(i, (blank_obs, blank_info)) for i in range(len(self.envs))), strict=True
+            *(resets.get(i, self._blank) for i in range(len(self.envs))), strict=True
         )
         return self._observed(observations, infos)
 
@@ -88,10 +91,10 @@ class PlanEnvBatch(EnvBase):
         return TensorDict(values, batch_size=self.batch_size)
 
     def _set_seed(self, seed: int | None) -> None:
-        raise NotImplementedError(
-            "PlanEnvBatch takes no seed: seed each env before it is batched (reset(seed=...), "
-            "or its episode_seeds)"
-        )
+        """Env i resets with ``seed + i``, as a GymWrapper's ``set_seed`` resets its env: an
+        env without episode seeds then draws its following episodes from that seed."""
+        for i, env in enumerate(self.envs):
+            env.reset(seed=None if seed is None else seed + i)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for env in self.envs:

@@ -8,8 +8,14 @@ lengths, and a run the caller finishes alone need not wait for a worker at all.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 from collections.abc import Callable, Iterator
 from multiprocessing.sharedctypes import Synchronized
+from typing import TypeVar
+
+from envs.errors import worker_errors
+
+R = TypeVar("R")
 
 _counter: Synchronized | None = None  # in a pool worker: the counter its pool shares
 
@@ -40,3 +46,44 @@ def claimed(
         if i >= n:
             return
         yield i
+
+
+def share_tasks(
+    n: int,
+    workers: int,
+    caller: Callable[[Iterator[int]], R],
+    worker: Callable[[], R],
+    what: str,
+) -> list[R]:
+    """n tasks over ``workers`` processes: ``caller(claims)`` runs here on the indices this
+    process claims, ``worker()`` in each of ``workers - 1`` spawned ones (a picklable callable
+    that claims through ``worker_claims(n)``). Returns the caller's result, then the workers'
+    if any task was left to them: when the caller claimed every task, leaving the pool ends
+    the workers' start-ups unwaited for. A worker's error ends the run at the caller's next
+    claim, as a WorkerError naming ``what``."""
+    if workers <= 1:
+        return [caller(iter(range(n)))]
+    ctx = mp.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    with (
+        ctx.Pool(workers - 1, initializer=share_claims, initargs=(counter,)) as pool,
+        worker_errors(what),
+    ):
+        spawned = [pool.apply_async(worker) for _ in range(workers - 1)]
+
+        def raise_a_workers_error() -> None:
+            for part in spawned:
+                if part.ready() and not part.successful():
+                    part.get()
+
+        taken = []  # the caller's claims
+
+        def own_claims() -> Iterator[int]:
+            for i in claimed(n, counter, before=raise_a_workers_error):
+                taken.append(i)
+                yield i
+
+        own = caller(own_claims())
+        if len(taken) == n:  # none was left to the workers
+            return [own]
+        return [own, *(part.get() for part in spawned)]

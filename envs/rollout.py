@@ -29,7 +29,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import itertools
-import multiprocessing as mp
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Protocol
@@ -39,8 +38,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from envs.claims import claimed, share_claims, worker_claims
-from envs.errors import worker_errors
+from envs.claims import share_tasks, worker_claims
 from envs.metrics import EpisodeMetrics, aggregate
 from envs.scenario import FAMILIES, family_name, load_scenario
 from envs.seeds import seeds as seed_list
@@ -282,28 +280,14 @@ def evaluate_episodes(
     if video_dir is not None:
         Path(video_dir).mkdir(parents=True, exist_ok=True)
         video = str(video_dir)
-    if workers <= 1:
-        results = _run_tasks(planner_factory, control_steps, video, tasks)
-    else:
-        ctx = mp.get_context("spawn")
-        counter = ctx.Value("i", 0)
-        work = functools.partial(_pool_worker, planner_factory, control_steps, video, tasks)
-        with (
-            ctx.Pool(workers - 1, initializer=share_claims, initargs=(counter,)) as pool,
-            worker_errors("an evaluation worker"),
-        ):
-            spawned = [pool.apply_async(work) for _ in range(workers - 1)]
-
-            def raise_a_workers_error() -> None:  # so that it ends the run at once
-                for part in spawned:
-                    if part.ready() and not part.successful():
-                        part.get()
-
-            own = claimed(len(tasks), counter, before=raise_a_workers_error)
-            results = _run_tasks(planner_factory, control_steps, video, tasks, own)
-            if len(results) < len(tasks):  # the rest were claimed by spawned workers
-                results += [m for part in spawned for m in part.get()]
-            # else none was: leaving the pool ends the workers' start-ups unwaited for
+    parts = share_tasks(
+        len(tasks),
+        workers,
+        functools.partial(_run_tasks, planner_factory, control_steps, video, tasks),
+        functools.partial(_pool_worker, planner_factory, control_steps, video, tasks),
+        "an evaluation worker",
+    )
+    results = [m for part in parts for m in part]
     order = {family_name(f): i for i, f in enumerate(families)}
     return sorted(results, key=lambda m: (order[m.family], m.seed))
 

@@ -7,7 +7,8 @@ family ids. Episodes come from the demo seed range only and run on worker proces
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import functools
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -17,8 +18,7 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from envs import FAMILIES
-from envs.claims import claimed, share_claims, worker_claims
-from envs.errors import worker_errors
+from envs.claims import share_tasks, worker_claims
 from envs.expert import Expert
 from envs.plan import N_PATH_POINTS
 from envs.scenario import family_name
@@ -151,37 +151,26 @@ def record_episodes(
     """Every task's episode, in task order, over ``workers`` processes: this one and
     ``workers - 1`` spawned, each claiming its next task (envs.claims), so a collection of a few
     episodes ends before a worker has started, and does not wait for one."""
-    episodes: dict[int, dict] = {}
     bar = tqdm(total=len(tasks), desc="demos", unit="ep")
-    if workers <= 1:
-        for i, task in enumerate(tasks):
-            episodes[i] = _record_task(task)
-            bar.update()
-        bar.close()
-        return [episodes[i] for i in range(len(tasks))]
-    ctx = mp.get_context("spawn")
-    counter = ctx.Value("i", 0)
-    with (
-        ctx.Pool(workers - 1, initializer=share_claims, initargs=(counter,)) as pool,
-        worker_errors("a demonstration worker"),
-    ):
-        spawned = [pool.apply_async(_record_claimed, (tasks,)) for _ in range(workers - 1)]
 
-        def raise_a_workers_error() -> None:  # so that it ends the run at once
-            for part in spawned:
-                if part.ready() and not part.successful():
-                    part.get()
-
-        for i in claimed(len(tasks), counter, before=raise_a_workers_error):
+    def own(claims: Iterator[int]) -> dict[int, dict]:
+        episodes = {}
+        for i in claims:
             episodes[i] = _record_task(tasks[i])
-            bar.n = min(counter.value, len(tasks))  # claimed by any process: started or done
+            bar.n = i + 1  # every task below i is claimed, by one process or another
             bar.refresh()
-        if len(episodes) < len(tasks):  # the rest were claimed by spawned workers
-            for part in spawned:
-                episodes.update(part.get())
-        # else none was: leaving the pool ends the workers' start-ups unwaited for
+        return episodes
+
+    parts = share_tasks(
+        len(tasks),
+        workers,
+        own,
+        functools.partial(_record_claimed, tasks),
+        "a demonstration worker",
+    )
     bar.n = len(tasks)
     bar.close()
+    episodes = {i: ep for part in parts for i, ep in part.items()}
     return [episodes[i] for i in range(len(tasks))]
 
 

@@ -308,3 +308,18 @@ def test_a_plan_env_batch_steps_as_torchrl_serial_env_of_gym_wrappers_does():
         assert_same(a, b)
         ended += int(out_a["next", "done"].sum())
     assert ended >= 2 * n  # the episodes ended and were reset, some while others ran on
+
+
+def test_a_plan_env_batchs_seed_sets_every_envs_next_episodes():
+    """``set_seed(s)`` resets env i with s + i; an env without episode seeds then draws the
+    episodes that follow from it, so the same seed gives the same batch of episodes."""
+
+    def first_observations(seed: int) -> torch.Tensor:
+        mixes = [FamilyMixEnv(["clear", "parked"], [0.5, 0.5]) for _ in range(2)]
+        batch = PlanEnvBatch(mixes)
+        batch.set_seed(seed)
+        return batch.reset()["observation"]
+
+    same, again, other = first_observations(7), first_observations(7), first_observations(8)
+    assert torch.equal(same, again)
+    assert not torch.equal(same[0], same[1]) and not torch.equal(same, other)
