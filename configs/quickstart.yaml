@@ -1,30 +1,35 @@
 # The main job on a laptop CPU: expert demos, imitation pretraining, PPO fine-tuning, and
 # evaluation of expert / pretrained / fine-tuned on the demo and training families, 50 episodes
-# each. The same scenario definitions, pretraining and fine-tuning recipe as the default run, on
-# smaller budgets: 300 demonstration episodes per demo family (not 1,000), one cosine cycle of 15
-# pretraining epochs (the default: 14), 51,200 fine-tuning plans (not 96,000) on 2 threads with
-# the thread tuner (the default: 1 thread, no tuner; a user may run it beside other work). 13.4 min
-# alone with set-up (2026-12-22). Its imitation planner fails `oncoming` and `abort`, which no
-# demonstration shows; it fits `clear` and `parked` but not always `stop-and-go` (86-96 %), and
-# its fine-tuning does not repair them yet (docs/results.md, "The quickstart").
+# each. The same scenario definitions, demonstrations (1,000 episodes per demo family) and
+# fine-tuning recipe as the default run, on smaller budgets:
+# - pretraining: 5 epochs of one cosine cycle at batch 64 and lr 1e-3 (the default: 14 epochs
+#   at batch 256 and 2e-3), at one thread with no thread tuner, so the run is bit-reproducible.
+#   At batch 256, 5 epochs leave `stop-and-go` unfitted (52 %, 50 episodes); at batch 64 the
+#   same epochs make 4x the updates (validation top-1 0.91, `stop-and-go` 94 %).
+# - fine-tuning: 38,400 plans (the default: 96,000); from this planner the default recipe
+#   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %).
+# Measured stage by stage on seed 0, 2026-12-24, on a day this machine ran slow (pretraining
+# 1,405 s, fine-tuning 511 s): imitation 100 / 100 / 94 / 20 / 0 on clear / parked /
+# stop-and-go / oncoming / abort, fine-tuned 100 / 100 / 100 / 98 / 100 (docs/results.md,
+# "The quickstart"). Its wall time on a fresh clone is not measured yet.
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:
   families: [clear, parked, stop-and-go]
-  episodes: 300
 pretrain:
-  threads: 2          # each stage runs alone here, so it may use both cores
+  threads: 1
+  adapt_threads: false
   optim:
-    epochs: 15
-    t0: 15
+    lr: 1.0e-3
+    batch_size: 64
+    epochs: 5
+    t0: 5
 dagger:
   rounds: 0           # off, as in the default pipeline (README, "The pipeline")
 finetune:
-  threads: 2
-  adapt_threads: true  # a user may run it beside other work (docs/speed.md)
   collector:
     frames_per_batch: 640
-    total_frames: 51200
+    total_frames: 38400
 eval:
   episodes: 50
   # held-out families (abort-hard, oncoming-hard) are left to evaluate.py: they would add a third
