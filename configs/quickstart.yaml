@@ -6,6 +6,7 @@
 #   at batch 256 and 2e-3), at one thread with no thread tuner, so the run is bit-reproducible.
 #   At batch 256, 5 epochs leave `stop-and-go` unfitted (52 %, 50 episodes); at batch 64 the
 #   same epochs make 4x the updates (validation top-1 0.91, `stop-and-go` 94 %).
+#   6 epochs fit `stop-and-go` (98 %) but wait behind `oncoming`'s platoon (48 %, over 30).
 # - fine-tuning: 38,400 plans (the default: 96,000); from this planner the default recipe
 #   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %).
 # Measured stage by stage on seed 0, 2026-12-24, on a day this machine ran slow (pretraining
