@@ -9,10 +9,8 @@
 #   6 epochs fit `stop-and-go` (98 %) but wait behind `oncoming`'s platoon (48 %, over 30).
 # - fine-tuning: 38,400 plans (the default: 96,000); from this planner the default recipe
 #   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %).
-# Measured stage by stage on seed 0, 2026-12-24, on a day this machine ran slow (pretraining
-# 1,405 s, fine-tuning 511 s): imitation 100 / 100 / 94 / 20 / 0 on clear / parked /
-# stop-and-go / oncoming / abort, fine-tuned 100 / 100 / 100 / 98 / 100 (docs/results.md,
-# "The quickstart"). Its wall time on a fresh clone is not measured yet.
+# Its results, measured stage by stage on seed 0: docs/results.md, "The quickstart"; its wall
+# time on a fresh clone is not measured yet.
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:
