@@ -21,6 +21,7 @@ from rl_bridge.actor import ActorConfig, BridgeActor
 from rl_bridge.checkpoint import Checkpoint, save_checkpoint
 from rl_bridge.config import load_config, to_dict
 from rl_bridge.data import frames_from, write_dataset
+from rl_bridge.optim import adamw
 from rl_bridge.policy import BridgePlanner, PlannerConfig
 from rl_bridge.report import read_scalars
 from rl_bridge.train.collection import CollectorConfig, TrainEnvConfig, make_env, open_collector
@@ -109,9 +110,7 @@ def bench_pretrain(batch: int | None = None, rounds: int = 10, warmup: int = 2) 
         updates = {}
         for name, overrides in PRETRAIN_VARIANTS.items():
             planner = random_planner(load_config(PlannerConfig, None, overrides)).train()
-            optimizer = torch.optim.AdamW(
-                planner.parameters(), lr=optim.lr, weight_decay=optim.weight_decay, foreach=True
-            )
+            optimizer = adamw(planner.parameters(), optim.lr, optim.weight_decay)
             obs = _observations(planner.cfg, batch, gen)
             plans = torch.randn(batch, PLAN_DIM, generator=gen)
 

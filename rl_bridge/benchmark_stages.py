@@ -30,6 +30,7 @@ from rl_bridge.benchmark import (
     write_random_init,
 )
 from rl_bridge.evaluate import CheckpointPlanner
+from rl_bridge.optim import adamw
 from rl_bridge.policy import PlannerConfig
 from rl_bridge.report import read_scalars
 from rl_bridge.train.augment import swap_ego_motion
@@ -117,7 +118,7 @@ def _pretrain_updates(updates: int = 40, frames: int = 8_192) -> Callable[[], fl
     cfg = PretrainConfig()
     warmup = ThreadTuner(cfg.threads, cfg.adapt_threads).probe_calls
     planner = random_planner(cfg.planner).train()
-    optimizer = torch.optim.AdamW(planner.parameters(), lr=cfg.optim.lr, foreach=True)
+    optimizer = adamw(planner.parameters(), cfg.optim.lr, cfg.optim.weight_decay)
     gen = torch.Generator().manual_seed(0)
     batch = cfg.optim.batch_size
     obs = torch.randn(frames, cfg.planner.net.n_tokens, cfg.planner.net.n_features, generator=gen)

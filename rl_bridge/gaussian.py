@@ -31,6 +31,7 @@ from rl_bridge.config import param
 from rl_bridge.nets import NetConfig
 from rl_bridge.nets.encoder import SceneEncoder
 from rl_bridge.nets.heads import pooled_scene
+from rl_bridge.optim import adamw
 from rl_bridge.trajectory import PLAN_DIM
 
 LOC, SCALE = "loc", "scale"
@@ -175,7 +176,7 @@ def behaviour_cloning(
 ) -> list[float]:
     """``cfg.bc_epochs`` epochs of the median-plan regression over demonstration frames
     (observation, expert_plan); returns each epoch's mean loss."""
-    optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=0.0, foreach=True)
+    optimizer = adamw(policy.parameters(), cfg.lr, weight_decay=0.0)
     n = frames.batch_size[0]
     losses = []
     for _ in range(cfg.bc_epochs):

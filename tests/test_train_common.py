@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from rl_bridge.benchmark import random_planner
+from rl_bridge.optim import adamw
 from rl_bridge.policy import PlannerConfig
 from rl_bridge.train.common import NonFiniteGuard, NonFiniteLossError, seed_everything
 
@@ -56,16 +57,21 @@ def test_groups_are_clipped_each_on_its_own():
 
 @pytest.mark.parametrize("weight_decay", [0.0, 0.01])
 def test_the_multi_tensor_adamw_step_is_the_single_tensor_step(weight_decay):
-    """Pretraining and fine-tuning take AdamW's foreach path for its speed (docs/speed.md): on
-    the CPU it must leave the weights and moments of every recorded run as they were."""
+    """Every loop's optimiser (``adamw``) takes AdamW's foreach path for its speed
+    (docs/speed.md): on the CPU it must leave the weights and moments of every recorded run as
+    the single-tensor step left them."""
     runs = []
-    for foreach in (False, True):
+    for helper in (False, True):
         torch.manual_seed(0)  # the weights' draws
         planner = random_planner(PlannerConfig())
         params = list(planner.parameters())
         half = len(params) // 2
         groups = [{"params": params[:half], "lr": 1e-4}, {"params": params[half:], "lr": 3e-4}]
-        optimizer = torch.optim.AdamW(groups, weight_decay=weight_decay, foreach=foreach)
+        optimizer = (
+            adamw(groups, 1e-3, weight_decay)
+            if helper
+            else torch.optim.AdamW(groups, weight_decay=weight_decay, foreach=False)
+        )
         gen = torch.Generator().manual_seed(1)
         for step in range(4):
             for p in params:

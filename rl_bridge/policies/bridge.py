@@ -13,6 +13,7 @@ from rl_bridge.actor import ActorConfig, BridgeActor
 from rl_bridge.checkpoint import Checkpoint
 from rl_bridge.config import from_dict, to_dict
 from rl_bridge.loss import BridgePPOLoss
+from rl_bridge.optim import adamw
 from rl_bridge.policies.base import (
     Init,
     KitSettings,
@@ -36,9 +37,7 @@ def actor_optimizer(
         {"params": rest, "lr": lr},
         {"params": classifier, "lr": lr_classifier or lr},
     ]
-    # the multi-tensor step: on the CPU the same kernels tensor by tensor, so the same numbers,
-    # without the single-tensor loop's Python per tensor (docs/speed.md)
-    return torch.optim.AdamW(groups, weight_decay=0.0, foreach=True)
+    return adamw(groups, lr, weight_decay=0.0)
 
 
 def decision_name(decisions: int) -> Callable[[int], str]:

@@ -20,6 +20,7 @@ from rl_bridge.gaussian import (
     make_actor,
 )
 from rl_bridge.nets import NetConfig
+from rl_bridge.optim import adamw
 from rl_bridge.policies.base import (
     Init,
     KitSettings,
@@ -82,7 +83,7 @@ class GaussianBaseline(Policy):
             value,
             loss,
             list(policy.parameters()),
-            torch.optim.AdamW(policy.parameters(), lr=g.lr, weight_decay=0.0, foreach=True),
+            adamw(policy.parameters(), g.lr, weight_decay=0.0),
             lambda: {"gaussian": policy.state_dict()},
             lambda model: policy.load_state_dict(model["gaussian"]),
             {"policy": self.name, "net_config": to_dict(net), "gaussian_config": to_dict(g)},

@@ -18,6 +18,7 @@ from torchrl.objectives.value import GAE
 from rl_bridge import keys
 from rl_bridge.checkpoint import Checkpoint, capture_rng, load_checkpoint, restore_rng
 from rl_bridge.errors import CheckpointError
+from rl_bridge.optim import adamw
 from rl_bridge.policies import PolicyKit
 from rl_bridge.ppo_math import explained_variance
 from rl_bridge.train.common import NonFiniteGuard
@@ -41,9 +42,7 @@ class Learner:
     ) -> None:
         self.kit, self.optim, self.tuner, self.device = kit, optim, tuner, device
         self.critic = kit.critic
-        self.critic_opt = torch.optim.AdamW(
-            self.critic.parameters(), lr=optim.lr_critic, weight_decay=0.0, foreach=True
-        )
+        self.critic_opt = adamw(self.critic.parameters(), optim.lr_critic, weight_decay=0.0)
         self.gae = GAE(gamma=optim.gamma, lmbda=optim.lmbda, value_network=self.critic)
         self.buffer = ReplayBuffer(
             storage=LazyTensorStorage(batch_frames, device=device),

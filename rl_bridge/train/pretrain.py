@@ -34,6 +34,7 @@ from rl_bridge.checkpoint import (
 from rl_bridge.config import from_dict, param, save_config, to_dict
 from rl_bridge.data import DemoDataset, minibatches
 from rl_bridge.errors import CheckpointError, ConfigError
+from rl_bridge.optim import adamw
 from rl_bridge.policy import BridgePlanner, PlannerConfig, demo_target, planner_from_state
 from rl_bridge.train.augment import swap_ego_motion
 from rl_bridge.train.common import NonFiniteGuard, seed_everything
@@ -289,12 +290,7 @@ def pretrain(cfg: PretrainConfig, resume: bool = False) -> Path:
     seed_everything(cfg.seed)
     train, val = _frames(cfg)
     planner = _build(cfg, train)
-    optimizer = torch.optim.AdamW(
-        planner.parameters(),
-        lr=cfg.optim.lr,
-        weight_decay=cfg.optim.weight_decay,
-        foreach=True,  # the multi-tensor step: the same numbers in half the time (docs/speed.md)
-    )
+    optimizer = adamw(planner.parameters(), cfg.optim.lr, cfg.optim.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
         optimizer, T_0=cfg.optim.t0, T_mult=cfg.optim.t_mult
     )
