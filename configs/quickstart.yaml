@@ -2,11 +2,12 @@
 # evaluation of expert / pretrained / fine-tuned on the demo and training families, 50 episodes
 # each. The same scenario definitions, demonstrations (1,000 episodes per demo family) and
 # fine-tuning recipe as the default run, on smaller budgets:
-# - pretraining: 5 epochs of one cosine cycle at batch 48 and lr 1e-3 (the default: 14 epochs
+# - pretraining: 5 epochs of one cosine cycle at batch 64 and lr 1e-3 (the default: 14 epochs
 #   at batch 256 and 2e-3), at one thread with no thread tuner, so the run is bit-reproducible.
-#   The fit follows the number of updates: at batch 256, 5 epochs leave `stop-and-go` unfitted
-#   (52 %, 50 episodes); at batch 64, 94 %; at batch 48 (5.3x the updates, at about the same
-#   cost per frame) validation top-1 0.92 and `stop-and-go` 98 %.
+#   At batch 256, 5 epochs leave `stop-and-go` unfitted (52 %, 50 episodes); at batch 64 the
+#   same epochs make 4x the updates (validation top-1 0.91, `stop-and-go` 94 %).
+#   6 epochs fit `stop-and-go` (98 %) but wait behind `oncoming`'s platoon (48 %, over 30);
+#   batch 48 fits it (98 %, `oncoming` 18) but fine-tunes worse here (`clear` 94, `abort` 88).
 # - fine-tuning: 38,400 plans (the default: 96,000); from this planner the default recipe
 #   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %).
 # Its results, measured stage by stage on seed 0: docs/results.md, "The quickstart"; its wall
@@ -20,7 +21,7 @@ pretrain:
   adapt_threads: false
   optim:
     lr: 1.0e-3
-    batch_size: 48
+    batch_size: 64
     epochs: 5
     t0: 5
 dagger:
