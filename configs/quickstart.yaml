@@ -10,8 +10,8 @@
 #   batch 48 fits it (98 %, `oncoming` 18) but fine-tunes worse here (`clear` 94, `abort` 88).
 # - fine-tuning: 38,400 plans (the default: 96,000); from this planner the default recipe
 #   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %).
-# Its results, measured stage by stage on seed 0: docs/results.md, "The quickstart"; its wall
-# time on a fresh clone is not measured yet.
+# Its results, measured stage by stage on seed 0, and its wall time: docs/results.md, "The
+# quickstart".
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:
