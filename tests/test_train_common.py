@@ -72,6 +72,7 @@ def test_the_multi_tensor_adamw_step_is_the_single_tensor_step(weight_decay):
             if helper
             else torch.optim.AdamW(groups, weight_decay=weight_decay, foreach=False)
         )
+        assert optimizer.defaults["foreach"] is helper  # the helper's path is the multi-tensor one
         gen = torch.Generator().manual_seed(1)
         for step in range(4):
             for p in params:
