@@ -8,8 +8,9 @@
 #   same epochs make 4x the updates (validation top-1 0.91, `stop-and-go` 94 %).
 #   6 epochs fit `stop-and-go` (98 %) but wait behind `oncoming`'s platoon (48 %, over 30);
 #   batch 48 fits it (98 %, `oncoming` 18) but fine-tunes worse here (`clear` 94, `abort` 88).
-# - fine-tuning: 38,400 plans (the default: 96,000); from this planner the default recipe
-#   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %).
+# - fine-tuning: 25,600 plans (the default: 96,000). From this planner the default recipe
+#   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %) and no later validation
+#   to 64,000 scored higher, so a longer run ends with the same best.pt at more cost.
 # Its results, measured stage by stage on seed 0, and its wall time: docs/results.md, "The
 # quickstart".
 # Everything lands in `out`; running the command again resumes.
@@ -29,7 +30,7 @@ dagger:
 finetune:
   collector:
     frames_per_batch: 640
-    total_frames: 38400
+    total_frames: 25600
 eval:
   episodes: 50
   # held-out families (abort-hard, oncoming-hard) are left to evaluate.py: they would add a third
