@@ -11,7 +11,8 @@
 #   Batch 56 fits it (98 %) and passes `oncoming` too (46 %).
 # - fine-tuning: 25,600 plans (the default: 96,000). From this planner the default recipe
 #   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %) and no later validation
-#   to 64,000 scored higher, so a longer run ends with the same best.pt at more cost.
+#   to 64,000 scored higher, so a longer run ends with the same best.pt at more cost. With
+#   fine-tuning seed 1, 25,600 plans give `oncoming` 92 % (38,400: 94).
 # Its results and wall time, from a fresh clone (seed 0): docs/results.md, "The quickstart".
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
