@@ -7,7 +7,8 @@
 #   At batch 256, 5 epochs leave `stop-and-go` unfitted (52 %, 50 episodes); at batch 64 the
 #   same epochs make 4x the updates (validation top-1 0.91, `stop-and-go` 94 %).
 #   6 epochs fit `stop-and-go` (98 %) but wait behind `oncoming`'s platoon (48 %, over 30);
-#   batch 48 fits it (98 %, `oncoming` 18) but fine-tunes worse here (`clear` 94, `abort` 88).
+#   batch 48 fits it (98 %, `oncoming` 18) but fine-tunes worse (`clear` 94, `abort` 88 after
+#   38,400 plans; validation `clear` 58, `abort` 86 at 25,600).
 #   Batch 56 fits it (98 %) and passes `oncoming` too (46 %).
 # - fine-tuning: 25,600 plans (the default: 96,000). From this planner the default recipe
 #   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %) and no later validation
