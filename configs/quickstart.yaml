@@ -15,7 +15,7 @@
 #   to 64,000 scored higher, so a longer run ends with the same best.pt at more cost. With
 #   fine-tuning seed 1, 25,600 plans give `oncoming` 92 % (38,400: 94). The whole quickstart at
 #   seed 1 (other filter, pretraining and PPO draws) repairs later: `oncoming` 14 %, `abort` 0 at
-#   25,600 plans, 100 / 100 at 64,000, which would cost about 4 more minutes on a normal day.
+#   25,600 plans, 100 / 100 at 64,000, projected at about 4 more minutes on a normal day.
 # Its results and wall time, from a fresh clone (seed 0): docs/results.md, "The quickstart".
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
