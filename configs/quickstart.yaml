@@ -16,6 +16,8 @@
 #   fine-tuning seed 1, 25,600 plans give `oncoming` 92 % (38,400: 94). The whole quickstart at
 #   seed 1 (other filter, pretraining and PPO draws) repairs later: `oncoming` 14 %, `abort` 0 at
 #   25,600 plans, 100 / 100 at 64,000, projected at about 4 more minutes on a normal day.
+#   At seed 2 neither budget repairs `abort` (validation 0 at 25,600, 14 at 64,000), and its
+#   imitation planner passes `oncoming` at 50 %: more plans alone would not meet the targets.
 # Its results and wall time, from a fresh clone (seed 0): docs/results.md, "The quickstart".
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
