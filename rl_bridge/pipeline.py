@@ -18,6 +18,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import torch
+
 from envs import FAMILIES
 from envs.baselines import expert_planner
 from envs.metrics import markdown_table
@@ -130,7 +132,9 @@ def evaluate_planner(spec: str, cfg: PipelineEvalConfig, path: Path) -> dict:
         factory = functools.partial(CheckpointPlanner, spec, cfg.anchor_rank)
     start = time.monotonic()
     results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
-    write_json(path, {"planner": spec, "wall_s": time.monotonic() - start, "results": results})
+    wall = time.monotonic() - start
+    kernels = torch.backends.cpu.get_cpu_capability()  # AVX-512 and AVX2 kernels round otherwise
+    write_json(path, {"planner": spec, "wall_s": wall, "kernels": kernels, "results": results})
     return results
 
 

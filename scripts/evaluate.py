@@ -22,6 +22,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import torch
+
 from envs import FAMILIES
 from envs.baselines import PLANNERS
 from envs.metrics import markdown_table
@@ -156,6 +158,8 @@ def main() -> None:
             "seed_offset": args.seed_offset,
             "anchor_rank": args.anchor_rank,
             "wall_s": wall,
+            # which of torch's CPU kernels rounded the plans: AVX-512 and AVX2 give other runs
+            "kernels": torch.backends.cpu.get_cpu_capability(),
             "results": results,
         }
         out.write_text(json.dumps(payload, indent=2) + "\n")

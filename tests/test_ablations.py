@@ -123,7 +123,11 @@ def test_each_deterministic_actor_is_its_planners_procedure(space, generator):
     x, cond = x[generator], y if generator == "bridge" else torch.zeros_like(y)
     for t, s in zip(planner.times[:-1], planner.times[1:], strict=True):
         x = bridge_step(planner.schedule, x, t, s, planner.denoise(ctx, x, t, cond), cond, 0.0)[0]
-    torch.testing.assert_close(planner.to_plan(x), planner.plan(obs), rtol=0, atol=1e-6)
+    # the traced plan and these eager ops round alike with AVX2 kernels but not with AVX-512
+    # ones, and 20 steps of random weights amplify that: over 40 draws on an AVX-512 CPU the
+    # temporal plans (tens of metres) differ by up to 0.34 of 1e-3, the geometric by 0.03 of 1e-5
+    tol = 1e-5 if space == "geometric" else 1e-3
+    torch.testing.assert_close(planner.to_plan(x), planner.plan(obs), rtol=tol, atol=tol)
 
 
 def test_temporal_plans_are_driven_through_their_path_and_mean_speed():

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 from cli import run_script as _run
 
 # the module-scoped fixtures are built once per process: its tests share one xdist worker
@@ -47,9 +48,9 @@ def test_every_stage_leaves_its_artifacts(pipeline):
     rounds = json.loads((pipeline / "dagger" / "rounds.json").read_text())
     assert [r["round"] for r in rounds] == [0]
     aggregated = pipeline / "dagger" / "checkpoints" / "best.pt"
-    assert json.loads((pipeline / "eval" / "pretrained.json").read_text())["planner"] == str(
-        aggregated
-    )
+    pretrained = json.loads((pipeline / "eval" / "pretrained.json").read_text())
+    assert pretrained["planner"] == str(aggregated)
+    assert pretrained["kernels"] == torch.backends.cpu.get_cpu_capability()
     for stage in ("pretrain", "finetune"):
         run = pipeline / stage
         assert (run / "config.yaml").is_file()

@@ -11,6 +11,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
+import torch
 from PIL import Image
 from torch.utils.tensorboard import SummaryWriter
 
@@ -307,6 +308,7 @@ def test_evaluate_seed_offset_picks_other_episodes(tmp_path, monkeypatch):
         _script(monkeypatch, "evaluate.py", *args, "--seed-offset", offset, "--out", str(out))
         payload = json.loads(out.read_text())
         assert payload["seed_offset"] == int(offset)
+        assert payload["kernels"] == torch.backends.cpu.get_cpu_capability()
         results.append(payload["results"]["clear"])
     assert results[0] == results[2] and results[0] != results[1]
 
