@@ -123,10 +123,10 @@ def test_each_deterministic_actor_is_its_planners_procedure(space, generator):
     x, cond = x[generator], y if generator == "bridge" else torch.zeros_like(y)
     for t, s in zip(planner.times[:-1], planner.times[1:], strict=True):
         x = bridge_step(planner.schedule, x, t, s, planner.denoise(ctx, x, t, cond), cond, 0.0)[0]
-    # the traced plan and these eager ops round alike with AVX2 kernels but not with AVX-512
-    # ones, and 20 steps of random weights amplify that: over 40 draws on an AVX-512 CPU the
-    # temporal plans (tens of metres) differ by up to 0.34 of 1e-3, the geometric by 0.03 of 1e-5
-    tol = 1e-5 if space == "geometric" else 1e-3
+    # the traced plan and these eager ops round apart by float32 ulps, which 20 steps of random
+    # weights amplify: over 200 draws, with AVX2 or AVX-512 kernels, up to 0.1 of the tolerance
+    # (temporal plans reach tens of metres); an eta of 0.3 instead of 0 is 50-28,000x over it
+    tol = 1e-5 if space == "geometric" else 1e-2
     torch.testing.assert_close(planner.to_plan(x), planner.plan(obs), rtol=tol, atol=tol)
 
 
