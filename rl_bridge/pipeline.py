@@ -18,8 +18,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import torch
-
 from envs import FAMILIES
 from envs.baselines import expert_planner
 from envs.metrics import markdown_table
@@ -32,7 +30,7 @@ from rl_bridge.errors import ConfigError
 from rl_bridge.evaluate import CheckpointPlanner, check_anchor_rank, load_actor
 from rl_bridge.families import load_families
 from rl_bridge.policies import POLICIES
-from rl_bridge.report import build_report, load_result
+from rl_bridge.report import build_report, load_result, result_payload
 from rl_bridge.train.finetune import FinetuneConfig, check_config, finetune
 from rl_bridge.train.pretrain import PretrainConfig, pretrain
 
@@ -132,9 +130,7 @@ def evaluate_planner(spec: str, cfg: PipelineEvalConfig, path: Path) -> dict:
         factory = functools.partial(CheckpointPlanner, spec, cfg.anchor_rank)
     start = time.monotonic()
     results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
-    wall = time.monotonic() - start
-    kernels = torch.backends.cpu.get_cpu_capability()  # AVX-512 and AVX2 kernels round otherwise
-    write_json(path, {"planner": spec, "wall_s": wall, "kernels": kernels, "results": results})
+    write_json(path, result_payload(spec, results, time.monotonic() - start))
     return results
 
 

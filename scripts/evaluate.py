@@ -22,8 +22,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import torch
-
 from envs import FAMILIES
 from envs.baselines import PLANNERS
 from envs.metrics import markdown_table
@@ -39,7 +37,7 @@ from rl_bridge.evaluate import (
 )
 from rl_bridge.families import load_families
 from rl_bridge.outputs import new_dir, new_file
-from rl_bridge.report import EvalResult, evaluation_report
+from rl_bridge.report import EvalResult, evaluation_report, result_payload
 from rl_bridge.speeds import expert_scenes, reachable_speeds
 
 
@@ -153,15 +151,9 @@ def main() -> None:
     print(markdown_table(results))
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
-        payload = {
-            "planner": name,
-            "seed_offset": args.seed_offset,
-            "anchor_rank": args.anchor_rank,
-            "wall_s": wall,
-            # which of torch's CPU kernels rounded the plans: AVX-512 and AVX2 give other runs
-            "kernels": torch.backends.cpu.get_cpu_capability(),
-            "results": results,
-        }
+        payload = result_payload(
+            name, results, wall, seed_offset=args.seed_offset, anchor_rank=args.anchor_rank
+        )
         out.write_text(json.dumps(payload, indent=2) + "\n")
     if report_dir is not None:
         gif_family = families[names.index("oncoming")] if "oncoming" in names else families[0]

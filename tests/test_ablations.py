@@ -125,7 +125,7 @@ def test_each_deterministic_actor_is_its_planners_procedure(space, generator):
         x = bridge_step(planner.schedule, x, t, s, planner.denoise(ctx, x, t, cond), cond, 0.0)[0]
     # the traced plan and these eager ops round apart by float32 ulps, which 20 steps of random
     # weights amplify: over 200 draws, with AVX2 or AVX-512 kernels, up to 0.1 of the tolerance
-    # (temporal plans reach tens of metres); an eta of 0.3 instead of 0 is 50-28,000x over it
+    # (temporal plans reach tens of metres); an eta of 0.3 for 0 is 50-28,000x over it (one draw)
     tol = 1e-5 if space == "geometric" else 1e-2
     torch.testing.assert_close(planner.to_plan(x), planner.plan(obs), rtol=tol, atol=tol)
 

@@ -298,6 +298,12 @@ def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
     fresh = tmp_path / "fresh"
     run_sweep(_cfg(fresh, f"ledger={ledger}"), runner=_refuse, log=lambda line: None)
     assert not (fresh / "stages" / "pretrain").exists()
+    # each restored evaluation names the kernels its plans ran on, as the original did
+    kernels = {p.name: json.loads(p.read_text())["kernels"] for p in out.glob("stages/eval/*.json")}
+    restored = {
+        p.name: json.loads(p.read_text())["kernels"] for p in fresh.glob("stages/eval/*.json")
+    }
+    assert kernels and None not in kernels.values() and restored == kernels
     # the cost comes with the runs: every stage's own timer, each stage once
     timed = sum(json.loads(p.read_text())["wall_s"] for p in out.glob("stages/*/*/wall_s.json"))
     timed += sum(json.loads(p.read_text())["wall_s"] for p in out.glob("stages/eval/*.json"))

@@ -36,7 +36,7 @@ from rl_bridge.report.episode import (
     episode_gif,
     gif_times,
 )
-from rl_bridge.report.results import EvalResult, load_result, planner_labels
+from rl_bridge.report.results import EvalResult, load_result, planner_labels, result_payload
 
 __all__ = [
     "LABEL_HEIGHT",
@@ -52,5 +52,6 @@ __all__ = [
     "load_result",
     "planner_labels",
     "read_scalars",
+    "result_payload",
     "run_dir",
 ]

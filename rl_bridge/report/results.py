@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 from matplotlib.figure import Figure
 
 from envs import FAMILIES
@@ -44,6 +45,15 @@ class EvalResult:
     results: Mapping[str, Mapping[str, float]]
     wall_s: float | None = None
     source: Path | None = None
+
+
+def result_payload(
+    planner: str, results: Mapping[str, Mapping[str, float]], wall_s: float, **extra: object
+) -> dict:
+    """The JSON ``load_result`` reads, with the torch CPU kernels the plans ran on (``kernels``:
+    "AVX512", "AVX2", ...): AVX-512 and AVX2 kernels round otherwise, and so draw other runs."""
+    kernels = torch.backends.cpu.get_cpu_capability()
+    return {"planner": planner, **extra, "wall_s": wall_s, "kernels": kernels, "results": results}
 
 
 def load_result(path: str | Path) -> EvalResult:

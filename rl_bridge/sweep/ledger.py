@@ -48,7 +48,8 @@ def record(run: Run, ledger: Path) -> Path:
         "stage_wall_s": manifest["stage_wall_s"],
         "finetune_plans": manifest["finetune_plans"],
         "evals": {
-            n: {"results": e["results"], "wall_s": e.get("wall_s")} for n, e in evals.items()
+            n: {"results": e["results"], "wall_s": e.get("wall_s"), "kernels": e.get("kernels")}
+            for n, e in evals.items()
         },
         "finetune_curves": {t: [x.tolist(), y.tolist()] for t, (x, y) in curves.items()},
     }
