@@ -56,5 +56,6 @@ def test_reachable_speeds_are_the_deterministic_plans(tmp_path):
 )
 def test_default_checkpoint_plans_from_a_standstill_to_above_20_m_s():
     found = reachable_speeds(CheckpointPlanner(DEFAULT_CHECKPOINT), expert_scenes())
+    assert found.expert.min() < 1.0, "the scenes hold no standstill: " + found.describe()
     assert found.planner.min() < 1.0, found.describe()
     assert found.planner.max() > 20.0, found.describe()
