@@ -20,10 +20,10 @@ from rl_bridge.collect import PerturbConfig, record_expert_episode
 from rl_bridge.evaluate import CheckpointPlanner
 
 SCENE_FAMILIES = ("stop-and-go", "clear", "parked")
-# Per family: 3,562 scenes with the default families, recorded and planned in about 4 s. The
-# first 4 evaluation seeds alone never bring the expert below 2.24 m/s (since the stop-and-go
-# redesign it often passes a standing column); over 16 it targets below 1 m/s behind a stopped
-# column in 9 scenes.
+# Episodes per family: 3,562 scenes with the default families, recorded and planned in about 4 s.
+# The first 4 evaluation seeds alone never bring the expert below 2.24 m/s (since the
+# stop-and-go redesign it often passes a standing column); over 16 it targets below 1 m/s in 9
+# scenes, behind a column at under 1 m/s.
 SCENE_EPISODES = 16
 
 
