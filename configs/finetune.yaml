@@ -9,7 +9,7 @@
 init: runs/pretrain/checkpoints/best.pt
 out: runs/finetune
 seed: 0
-threads: 1            # learner and collector workers; one thread is as fast as two at minibatch 64
+threads: 1            # learner and collector workers; the learner runs its loss's 2 branches on 2 threads
 adapt_threads: false  # so a run's result depends on its config alone, not on the machine's load
 actor:
   finetune_steps: 5   # the last 5 of 20 bridge steps; a frozen pretrained copy runs the rest

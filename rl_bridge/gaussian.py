@@ -16,6 +16,7 @@ Shapes: B batch, N, F observation rows and features, D = 21.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -166,6 +167,12 @@ class GaussianPPOLoss(LossModule):
             result["loss_il"] = self.il_coef * loss
             result["il_regression"] = loss.detach()
         return TensorDict(result, batch_size=[])
+
+    def branches(self, td: TensorDictBase) -> list[Callable[[], dict[str, Tensor]]]:
+        """One computation, the learner's to run (``BridgePPOLoss.branches``): torchrl's loss
+        may sample the plan's entropy, and its draws must stay in order with the imitation
+        batch's."""
+        return [lambda: dict(self(td).items())]
 
 
 def behaviour_cloning(

@@ -11,6 +11,7 @@ Shapes: B planning steps in the minibatch, K fine-tuned transitions, J = 1 + K d
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -63,6 +64,21 @@ class BridgePPOLoss(LossModule):
         self.register_buffer("clip", torch.cat([torch.tensor([cfg.clip_anchor]), steps]))
 
     def forward(self, td: TensorDictBase) -> TensorDict:
+        out: dict[str, torch.Tensor] = {}
+        for branch in self.branches(td):
+            out.update(branch())
+        return TensorDict(out, batch_size=[])
+
+    def branches(self, td: TensorDictBase) -> list[Callable[[], dict[str, torch.Tensor]]]:
+        """The loss as two computations whose graphs meet only at parameters: the policy's PPO
+        terms, and the critic's with the imitation term. The learner runs them on two threads.
+        Each uses every parameter at most once, so a parameter's gradient is one sum from each,
+        and two-term float sums commute: the gradients are one backward pass's, bit for bit
+        (tests/test_learner.py). Only the second draws random numbers (the demonstrations and
+        the bridge's noise), so the draws come in the same order as well."""
+        return [functools.partial(self._policy_terms, td), functools.partial(self._side_terms, td)]
+
+    def _policy_terms(self, td: TensorDictBase) -> dict[str, torch.Tensor]:
         cfg = self.cfg
         log_prob, entropy = self.actor.evaluate(
             td.get(keys.OBSERVATION), td.get(keys.ANCHOR), td.get(keys.CHAIN)
@@ -81,21 +97,21 @@ class BridgePPOLoss(LossModule):
         loss_anchor, clip_a, kl_a = clipped_objective(
             log_prob[:, :n], old_log_prob[:, :n], advantage, self.clip[:n]
         )
-        loss_objective = loss_anchor + loss_chain
-        clip_fraction, approx_kl = torch.cat([clip_a, clip_c]), torch.cat([kl_a, kl_c])
-        value = self.critic(td.select(keys.OBSERVATION).copy()).get(keys.VALUE).reshape(-1)
-        target = td.get(keys.VALUE_TARGET).reshape(-1)
-        loss_critic = cfg.value_coef * (value - target).square().mean()
-        out = {
-            "loss_objective": loss_objective,
+        return {
+            "loss_objective": loss_anchor + loss_chain,
             "anchor_objective": loss_anchor.detach(),
             "chain_objective": loss_chain.detach(),
-            "loss_critic": loss_critic,
             "loss_entropy": -cfg.entropy_coef * entropy.mean(),
             "anchor_entropy": entropy.mean().detach(),
-            "clip_fraction": clip_fraction,
-            "approx_kl": approx_kl,
+            "clip_fraction": torch.cat([clip_a, clip_c]),
+            "approx_kl": torch.cat([kl_a, kl_c]),
         }
+
+    def _side_terms(self, td: TensorDictBase) -> dict[str, torch.Tensor]:
+        cfg = self.cfg
+        value = self.critic(td.select(keys.OBSERVATION).copy()).get(keys.VALUE).reshape(-1)
+        target = td.get(keys.VALUE_TARGET).reshape(-1)
+        out = {"loss_critic": cfg.value_coef * (value - target).square().mean()}
         if self.demos is not None and cfg.il_coef > 0:
             demo = self.demos()
             planner = self.actor.planner
@@ -103,4 +119,4 @@ class BridgePPOLoss(LossModule):
             out["loss_il"] = cfg.il_coef * il["loss"]
             out["il_bridge"] = il["loss_bridge"].detach()
             out["il_cls"] = il["loss_cls"].detach()
-        return TensorDict(out, batch_size=[])
+        return out

@@ -64,6 +64,34 @@ def test_an_iteration_trains_the_critic_first_then_the_actor(setup):
         assert key in stats
 
 
+def test_the_loss_branches_on_two_threads_give_one_backward_passs_gradients(setup):
+    """The learner back-propagates the policy's terms here and the critic's and imitation's on
+    its branch thread: every gradient and term must be those of one backward pass, bit for bit,
+    the imitation batch and its noise drawn as before."""
+    cfg, batches = setup
+    learner = build_learner(cfg, torch.device("cpu"))
+    batch = batches[1].clone()
+    with torch.no_grad():
+        learner.gae(batch)
+    minibatch = batch.reshape(-1)[: cfg.optim.minibatch]
+    params = [*learner.kit.parameters, *learner.critic.parameters()]
+    threads, rng = torch.get_num_threads(), torch.get_rng_state()
+    torch.set_num_threads(1)
+    try:
+        out = learner.kit.loss(minibatch)
+        total = out["loss_critic"] + out["loss_objective"] + out["loss_entropy"] + out["loss_il"]
+        total.backward()
+        expected = [p.grad.clone() for p in params]
+        torch.set_rng_state(rng)
+        terms = learner._losses(minibatch, warmup=False)
+    finally:
+        torch.set_num_threads(threads)
+    assert learner.branch_thread._threads, "the second branch did not run on the branch thread"
+    assert set(terms) == set(out.keys())
+    assert all(torch.equal(terms[k], out[k]) for k in terms)
+    assert all(torch.equal(p.grad, g) for p, g in zip(params, expected, strict=True))
+
+
 def test_a_new_policy_is_one_class_and_one_registry_line(setup, monkeypatch):
     """A toy policy defined here (the bridge with its anchor classifier held fixed) plugs in
     through ``POLICIES`` alone: the learner trains it, its checkpoint names it, and loading the

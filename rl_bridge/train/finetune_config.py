@@ -48,8 +48,9 @@ class FinetuneConfig:
     seed: int = param(0, "seed of the run; worker w uses seed + w")
     threads: int = param(
         1,
-        "torch threads of the learner process and of each collector worker: at minibatch 64 "
-        "one thread updates as fast as two here (docs/speed.md)",
+        "torch threads of the learner process and of each collector worker: at one the "
+        "learner runs the loss's two branches on two threads, faster than two intra-op "
+        "threads at minibatch 64 (docs/speed.md)",
         ge=1,
     )
     adapt_threads: bool = param(

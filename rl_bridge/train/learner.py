@@ -8,6 +8,8 @@ batch arrives from the collectors on the CPU.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import torch
@@ -26,6 +28,7 @@ from rl_bridge.train.finetune_config import OptimConfig
 from rl_bridge.train.threads import ThreadTuner
 
 CHECKPOINT_KIND = "finetune"
+TRAINED_TERMS = {"loss_critic", "loss_objective", "loss_entropy", "loss_il"}
 
 
 class Learner:
@@ -53,6 +56,7 @@ class Learner:
         self.counters = {"iteration": 0, "frames": 0}
         self.best = -1.0
         self.elapsed_before = 0.0  # wall time of the earlier sessions of a resumed run
+        self.branch_thread = ThreadPoolExecutor(1, thread_name_prefix="loss-branch")
 
     def restore(self, path: Path) -> None:
         """Continue from a checkpoint of this run: weights, optimisers, counters, RNG."""
@@ -125,14 +129,11 @@ class Learner:
             self.buffer.extend(flat)
             for _ in range(n_mb):
                 with self.tuner.timed():
-                    out = kit.loss(self.buffer.sample())
+                    out = self._losses(self.buffer.sample(), warmup)
                     critic_loss = out["loss_critic"]
                     actor_loss = out["loss_objective"] + out["loss_entropy"]
                     if "loss_il" in out:
                         actor_loss = actor_loss + out["loss_il"]
-                    kit.optimizer.zero_grad(set_to_none=True)
-                    self.critic_opt.zero_grad(set_to_none=True)
-                    (critic_loss if warmup else critic_loss + actor_loss).backward()
                     groups = [self.critic.parameters()]
                     if not warmup:
                         groups.append(kit.parameters)
@@ -162,3 +163,31 @@ class Learner:
         stats["warmup"] = float(warmup)
         stats["minibatches"] = count
         return stats
+
+    def _losses(self, minibatch: TensorDictBase, warmup: bool) -> dict[str, torch.Tensor]:
+        """The loss's terms on a minibatch, each branch's trained terms back-propagated (only
+        the critic's in warm-up). The first branch runs here, the others on the branch thread
+        when the learner is on the CPU at one intra-op thread, so that each has a core (at more,
+        their OpenMP teams would share the cores)."""
+        self.kit.optimizer.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        trained = {"loss_critic"} if warmup else TRAINED_TERMS
+
+        def run(branch: Callable[[], dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+            out = branch()
+            terms = [v for k, v in out.items() if k in trained]
+            if terms:
+                sum(terms).backward()
+            return out
+
+        first, *rest = self.kit.loss.branches(minibatch)
+        if self.device.type != "cpu" or torch.get_num_threads() > 1:
+            outs = [run(first), *(run(b) for b in rest)]
+        else:
+            futures = [self.branch_thread.submit(run, b) for b in rest]
+            try:
+                head = run(first)
+            finally:  # the others finish (or raise) before this one's error, if any, goes on
+                tail = [f.result() for f in futures]
+            outs = [head, *tail]
+        return {k: v for out in outs for k, v in out.items()}
