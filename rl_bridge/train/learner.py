@@ -3,7 +3,8 @@
 An iteration scales the rewards, computes GAE at the planning step, runs PPO epochs over
 minibatches drawn without replacement (the first ``critic_warmup`` iterations train only the
 critic), and refreshes the collectors' copy of the actor. It runs on the learner's device; the
-batch arrives from the collectors on the CPU.
+batch arrives from the collectors on the CPU. On the CPU at one intra-op thread, a minibatch's
+loss branches (``BridgePPOLoss.branches``) are back-propagated two at once, on two cores.
 """
 
 from __future__ import annotations
