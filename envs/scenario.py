@@ -196,8 +196,8 @@ class ScenarioConfig:
         # omegaconf hands tuples back as lists; restore them so configs compare and hash equal.
         for f in fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, list):
-                setattr(self, f.name, tuple(value))
+            value = tuple(value) if isinstance(value, list) else value
+            setattr(self, f.name, _positive_zero(value))
         validate(self)
 
     @property
@@ -206,6 +206,17 @@ class ScenarioConfig:
         reach = (self.ego_speed[1] + self.oncoming_speed[1]) * self.oncoming_first_meet[1]
         tail = self.oncoming_count[1] * self.oncoming_gap[1]
         return EGO_START_X + max(self.route_length + 200.0, reach + tail + 100.0)
+
+
+def _positive_zero(value: object) -> object:
+    """-0.0 -> 0.0, in a range too. A file may write -0.0, which passes every bound, but numpy's
+    uniform rejects the range (0.0, -0.0) and the symmetric draw of -0.0 (it reads the sign bit
+    of high - low)."""
+    if isinstance(value, float):
+        return value + 0.0
+    if isinstance(value, tuple):
+        return tuple(v + 0.0 if isinstance(v, float) else v for v in value)
+    return value
 
 
 def _is_path(spec: str | Path) -> bool:

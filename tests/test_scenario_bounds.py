@@ -57,6 +57,19 @@ def test_bad_files_are_refused_in_one_line_naming_file_and_field(tmp_path, case)
     assert "\n" not in message and str(path) in message and expected in message, message
 
 
+def test_a_negative_zero_is_zero(tmp_path):
+    """-0.0 passes every bound, but numpy's uniform rejects the range (0.0, -0.0) and the
+    symmetric draw of -0.0 (it once crashed the env's reset): a file's -0.0 loads as 0.0."""
+    path = tmp_path / "zeros.yaml"
+    path.write_text(
+        yaml.safe_dump({**BASE, "ego_lateral_offset": -0.0, "ego_pull_out": [0.0, -0.0]})
+    )
+    cfg = load_scenario(path)
+    assert math.copysign(1.0, cfg.ego_lateral_offset) == 1.0
+    assert [math.copysign(1.0, v) for v in cfg.ego_pull_out] == [1.0, 1.0]
+    make_plan_env(path).reset(seed=0)
+
+
 def test_a_reward_override_is_checked_like_the_file():
     with pytest.raises(ScenarioError, match=r"field 'reward\.collision'"):
         with_reward(load_scenario("clear"), {"collision": float("nan")})
@@ -144,6 +157,7 @@ def _numbers(cfg: object) -> list[float]:
 @example(text="")  # once run as an all-defaults family
 @example(text=yaml.safe_dump({**BASE, "oncoming_count": [10_000, 10_000]}))  # once hung
 @example(text=yaml.safe_dump({**BASE, "reward": {"collision": math.nan}}))  # once trained on NaN
+@example(text=yaml.safe_dump({**BASE, "ego_lateral_offset": -0.0, "ego_pull_out": [0.0, -0.0]}))
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
