@@ -4,6 +4,7 @@ actor), the checkpoint round trip of a learner, the collectors' actor copy, the 
 from __future__ import annotations
 
 import copy
+import threading
 from pathlib import Path
 
 import pytest
@@ -64,12 +65,20 @@ def test_an_iteration_trains_the_critic_first_then_the_actor(setup):
         assert key in stats
 
 
-def test_the_loss_branches_on_two_threads_give_one_backward_passs_gradients(setup):
+def test_the_loss_branches_on_two_threads_give_one_backward_passs_gradients(setup, monkeypatch):
     """The learner back-propagates the policy's terms here and the critic's and imitation's on
     its branch thread: every gradient and term must be those of one backward pass, bit for bit,
     the imitation batch and its noise drawn as before."""
     cfg, batches = setup
     learner = build_learner(cfg, torch.device("cpu"))
+    loss, side_threads = learner.kit.loss, []
+    side_terms = loss._side_terms
+
+    def recorded(td):
+        side_threads.append(threading.current_thread())
+        return side_terms(td)
+
+    monkeypatch.setattr(loss, "_side_terms", recorded)
     batch = batches[1].clone()
     with torch.no_grad():
         learner.gae(batch)
@@ -78,7 +87,7 @@ def test_the_loss_branches_on_two_threads_give_one_backward_passs_gradients(setu
     threads, rng = torch.get_num_threads(), torch.get_rng_state()
     torch.set_num_threads(1)
     try:
-        out = learner.kit.loss(minibatch)
+        out = loss(minibatch)
         total = out["loss_critic"] + out["loss_objective"] + out["loss_entropy"] + out["loss_il"]
         total.backward()
         expected = [p.grad.clone() for p in params]
@@ -86,7 +95,8 @@ def test_the_loss_branches_on_two_threads_give_one_backward_passs_gradients(setu
         terms = learner._losses(minibatch, warmup=False)
     finally:
         torch.set_num_threads(threads)
-    assert learner.branch_thread._threads, "the second branch did not run on the branch thread"
+    main = threading.main_thread()
+    assert side_threads[0] is main and side_threads[1] is not main, side_threads
     assert set(terms) == set(out.keys())
     assert all(torch.equal(terms[k], out[k]) for k in terms)
     assert all(torch.equal(p.grad, g) for p, g in zip(params, expected, strict=True))

@@ -49,8 +49,7 @@ class FinetuneConfig:
     threads: int = param(
         1,
         "torch threads of the learner process and of each collector worker: at one the "
-        "learner runs the loss's two branches on two threads, faster than two intra-op "
-        "threads at minibatch 64 (docs/speed.md)",
+        "learner runs the loss's two branches on two threads (docs/speed.md)",
         ge=1,
     )
     adapt_threads: bool = param(

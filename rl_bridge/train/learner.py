@@ -29,7 +29,7 @@ from rl_bridge.train.finetune_config import OptimConfig
 from rl_bridge.train.threads import ThreadTuner
 
 CHECKPOINT_KIND = "finetune"
-TRAINED_TERMS = {"loss_critic", "loss_objective", "loss_entropy", "loss_il"}
+TRAINED_TERMS = ("loss_critic", "loss_objective", "loss_entropy", "loss_il")  # what backward sees
 
 
 class Learner:
@@ -131,16 +131,11 @@ class Learner:
             for _ in range(n_mb):
                 with self.tuner.timed():
                     out = self._losses(self.buffer.sample(), warmup)
-                    critic_loss = out["loss_critic"]
-                    actor_loss = out["loss_objective"] + out["loss_entropy"]
-                    if "loss_il" in out:
-                        actor_loss = actor_loss + out["loss_il"]
+                    total = sum(out[k].detach() for k in TRAINED_TERMS if k in out)
                     groups = [self.critic.parameters()]
                     if not warmup:
                         groups.append(kit.parameters)
-                    stepped = guard.check_groups(
-                        critic_loss + actor_loss.detach(), groups, cfg.grad_clip
-                    )
+                    stepped = guard.check_groups(total, groups, cfg.grad_clip)
                     if stepped:
                         self.critic_opt.step()
                         if not warmup:
@@ -172,7 +167,7 @@ class Learner:
         their OpenMP teams would share the cores)."""
         self.kit.optimizer.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
-        trained = {"loss_critic"} if warmup else TRAINED_TERMS
+        trained = ("loss_critic",) if warmup else TRAINED_TERMS
 
         def run(branch: Callable[[], dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
             out = branch()
