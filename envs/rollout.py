@@ -270,12 +270,7 @@ def evaluate_episodes(
 
     video_dir: write ``<family>.gif`` of each family's first episode there (rendered frames).
     """
-    episode_seeds = seed_list(seed_stage, episodes, seed_offset)
-    tasks = [
-        (family, seed, video_dir is not None and i == 0)
-        for family in families
-        for i, seed in enumerate(episode_seeds)
-    ]
+    tasks = evaluation_tasks(families, episodes, seed_stage, seed_offset, video_dir is not None)
     video = None
     if video_dir is not None:
         Path(video_dir).mkdir(parents=True, exist_ok=True)
@@ -287,9 +282,49 @@ def evaluate_episodes(
         functools.partial(_pool_worker, planner_factory, control_steps, video, tasks),
         "an evaluation worker",
     )
-    results = [m for part in parts for m in part]
+    return in_family_order([m for part in parts for m in part], families)
+
+
+def evaluation_tasks(
+    families: Sequence[str], episodes: int, seed_stage: str, seed_offset: int, video: bool
+) -> list[tuple[str, int, bool]]:
+    """The (family, seed, record_video) episodes of an evaluation: the same seeds for every
+    family, each family's first recorded when ``video``."""
+    episode_seeds = seed_list(seed_stage, episodes, seed_offset)
+    return [
+        (family, seed, video and i == 0)
+        for family in families
+        for i, seed in enumerate(episode_seeds)
+    ]
+
+
+def run_share(
+    planner_factory: Callable[[], Planner],
+    control_steps: int,
+    tasks: Sequence[tuple[str, int, bool]],
+    share: int,
+    shares: int,
+) -> list[EpisodeMetrics]:
+    """Tasks share, share + shares, ...: a fixed split of an evaluation over processes that
+    outlive it (fine-tuning's validations). The results are ``evaluate_episodes``'s, since no
+    episode depends on the process that runs it."""
+    return _run_tasks(planner_factory, control_steps, None, tasks, range(share, len(tasks), shares))
+
+
+def in_family_order(
+    results: Iterable[EpisodeMetrics], families: Sequence[str]
+) -> list[EpisodeMetrics]:
+    """Episodes sorted by (family order, seed), whichever process ran each."""
     order = {family_name(f): i for i, f in enumerate(families)}
     return sorted(results, key=lambda m: (order[m.family], m.seed))
+
+
+def by_family(
+    episodes: Sequence[EpisodeMetrics], families: Sequence[str]
+) -> dict[str, dict[str, float]]:
+    """Aggregated metrics per family, in family order (envs.metrics)."""
+    names = [family_name(f) for f in families]
+    return {f: aggregate([m for m in episodes if m.family == f]) for f in names}
 
 
 def evaluate(
@@ -316,5 +351,4 @@ def evaluate(
         control_steps,
         video_dir,
     )
-    names = [family_name(f) for f in families]
-    return {f: aggregate([m for m in eps if m.family == f]) for f in names}
+    return by_family(eps, families)

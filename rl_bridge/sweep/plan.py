@@ -32,7 +32,14 @@ from rl_bridge.train.finetune import bc_checkpoint
 # logged figure only): they never make two stages different, so a sweep begun here can be
 # finished on a cluster or on a busy machine.
 PATH_KEYS = ("out", "data", "init", "aggregate")
-RUNTIME_KEYS = ("device", "collector.backend", "collector.ray", "adapt_threads", "val_plan_frames")
+RUNTIME_KEYS = (
+    "device",
+    "collector.backend",
+    "collector.ray",
+    "adapt_threads",
+    "val_plan_frames",
+    "eval.background",
+)
 SEEDED_STAGES = ("collect", "pretrain", "dagger", "finetune")
 # Options added after sweeps had begun (the ablations' planner variants, the evaluation's anchor
 # rank, pretraining's ego-motion swap): at these values, which are what a stage run before the

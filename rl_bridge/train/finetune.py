@@ -4,7 +4,8 @@ The loop, in a fixed order: the learner (rl_bridge.train.learner: the policy kit
 optimisers, on ``device``) -> the collector of ``collector.backend`` (rl_bridge.train.collection:
 local worker processes or Ray actors, synchronous, stepping a CPU copy of the actor) -> per
 batch, one PPO iteration -> every ``eval.every`` iterations an evaluation on validation seeds
-(rl_bridge.train.validation) that chooses ``best.pt`` -> ``last.pt`` after every iteration.
+(rl_bridge.train.validation) that chooses ``best.pt``, beside training by default -> ``last.pt``
+after every iteration.
 ``policy=gaussian`` swaps the bridge for the Gaussian baseline behind the same policy kit.
 """
 
@@ -20,7 +21,7 @@ from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
 from envs.scenario import ScenarioError, family_name, with_reward
-from rl_bridge.checkpoint import save_checkpoint
+from rl_bridge.checkpoint import load_checkpoint, save_checkpoint
 from rl_bridge.config import save_config, to_dict
 from rl_bridge.errors import ConfigError
 from rl_bridge.families import TRAINABLE, load_families
@@ -35,9 +36,11 @@ from rl_bridge.train.collection import (
 )
 from rl_bridge.train.common import resolve_device, seed_everything
 from rl_bridge.train.finetune_config import FinetuneConfig
-from rl_bridge.train.learner import Learner
+from rl_bridge.train.learner import CHECKPOINT_KIND, Learner
 from rl_bridge.train.threads import ThreadTuner
 from rl_bridge.train.validation import (
+    BackgroundValidator,
+    draw_as_a_validation_here,
     evaluate_checkpoint,
     log_evaluation,
     selection_score,
@@ -152,7 +155,10 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     n_iters = -(-cfg.collector.total_frames // cfg.collector.frames_per_batch)
     bar = tqdm(total=n_iters, initial=counters["iteration"], desc="finetune", unit="iter")
     logs = WorkerLogs(Path(cfg.out) / "workers")
+    validations = _Validations(run, logger, cfg, bar)
     try:
+        if resume:
+            validations.left_by_an_interrupted_run()
         actor, frames = learner.kit.collect_actor, counters["frames"]
         with open_collector(
             cfg.collector, cfg.env, actor, cfg.seed, frames, cfg.threads, logs
@@ -166,8 +172,9 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
                 step = counters["frames"]
                 _log_iteration(logger, cfg, batch, stats, (collect_s, learn_s), learner, step)
                 last = step >= cfg.collector.total_frames
+                validations.take_finished()
                 if counters["iteration"] % cfg.eval.every == 0 or last:
-                    _evaluate(run, logger, cfg, bar)
+                    validations.start(last)
                 logger.log_scalar("time/elapsed_s", run.elapsed_s(), step)
                 run.save(run.last)
                 bar.update(1)
@@ -180,6 +187,7 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
             "continue it with --resume"
         ) from None
     finally:
+        validations.close()
         bar.close()
         logger.experiment.flush()
     if not run.best.exists():
@@ -187,20 +195,90 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
     return run.best
 
 
-def _evaluate(run: _Run, logger: TensorboardLogger, cfg: FinetuneConfig, bar: tqdm) -> None:
-    """Evaluate the weights just saved as last.pt; a new best (ties: the later) is best.pt."""
-    learner, step = run.learner, run.learner.counters["frames"]
-    tick = time.monotonic()
-    run.save(run.last)
-    results = evaluate_checkpoint(run.last, cfg.eval, cfg.env.control_steps)
-    logger.log_scalar("time/eval_s", time.monotonic() - tick, step)
-    score = selection_score(results, cfg.env.families)
-    log_evaluation(logger, results, score, step)
-    if score >= learner.best:  # a tie goes to the later, longer-trained weights
-        learner.best = score
-        run.save(run.best, results)
-    it = learner.counters["iteration"]
-    bar.write(f"iter {it} frames {step}: eval success {summary(results)}")
+class _Validations:
+    """A run's validations, which choose ``best.pt`` (ties: the later, longer-trained weights).
+    With ``eval.background`` each validates a snapshot of its iteration's checkpoint while
+    training goes on (rl_bridge.train.validation.BackgroundValidator); the last one, and every
+    one of a run too short to have started the background workers, waits for its result."""
+
+    def __init__(
+        self, run: _Run, logger: TensorboardLogger, cfg: FinetuneConfig, bar: tqdm
+    ) -> None:
+        self.run, self.logger, self.cfg, self.bar = run, logger, cfg, bar
+        self.snapshot = run.last.with_name("validating.pt")
+        self.background = (
+            BackgroundValidator(cfg.eval, cfg.env.control_steps, self.snapshot)
+            if cfg.eval.background
+            else None
+        )
+        self.pending: tuple[int, int, float] | None = None  # (frames, iteration, elapsed_s)
+
+    def start(self, last: bool) -> None:
+        """Validate the weights of the iteration just run."""
+        counters = self.run.learner.counters
+        if self.pending is not None:
+            self._take()
+        if self.background is None or (last and not self.background.started):
+            tick = time.monotonic()
+            self.run.save(self.run.last)
+            results = evaluate_checkpoint(self.run.last, self.cfg.eval, self.cfg.env.control_steps)
+            seconds = time.monotonic() - tick
+            self._record(results, counters["frames"], counters["iteration"], seconds, False)
+            return
+        self.run.save(self.snapshot)
+        self.background.submit()
+        draw_as_a_validation_here(self.snapshot)
+        self.pending = counters["frames"], counters["iteration"], self.run.elapsed_s()
+        if last:
+            self._take()
+
+    def take_finished(self) -> None:
+        """Record the background validation if its result has come in."""
+        if self.pending is not None and self.background.ready():
+            self._take()
+
+    def left_by_an_interrupted_run(self) -> None:
+        """A snapshot whose validation an interrupted run did not finish is validated first."""
+        if self.snapshot.exists():
+            counters = load_checkpoint(self.snapshot, kind=CHECKPOINT_KIND).counters
+            tick = time.monotonic()
+            with torch.random.fork_rng(devices=[]):  # the run drew for it before it stopped
+                results = evaluate_checkpoint(
+                    self.snapshot, self.cfg.eval, self.cfg.env.control_steps
+                )
+            seconds = time.monotonic() - tick
+            self._record(results, counters["frames"], counters["iteration"], seconds, True)
+
+    def close(self) -> None:
+        if self.background is not None:
+            self.background.close()
+
+    def _take(self) -> None:
+        step, iteration, since = self.pending
+        results = self.background.result()
+        self.pending = None
+        self._record(results, step, iteration, self.run.elapsed_s() - since, True)
+
+    def _record(
+        self, results: dict, step: int, iteration: int, seconds: float, from_snapshot: bool
+    ) -> None:
+        """Log a validation's readings at its iteration's step; best.pt if they are the best.
+        ``seconds``: from its checkpoint to its readings."""
+        learner, run = self.run.learner, self.run
+        self.logger.log_scalar("time/eval_s", seconds, step)
+        score = selection_score(results, self.cfg.env.families)
+        log_evaluation(self.logger, results, score, step)
+        if score >= learner.best:
+            learner.best = score
+            if from_snapshot:
+                ckpt = load_checkpoint(self.snapshot, kind=CHECKPOINT_KIND)
+                ckpt.extra = {**ckpt.extra, "best_success": score, "eval": results}
+                save_checkpoint(run.best, ckpt)
+            else:
+                run.save(run.best, results)
+        if from_snapshot:
+            self.snapshot.unlink()
+        self.bar.write(f"iter {iteration} frames {step}: eval success {summary(results)}")
 
 
 # (progress-bar label, iteration statistic, format)
