@@ -130,9 +130,8 @@ class _Run:
         save_checkpoint(path, self.learner.checkpoint(self.config, self.elapsed_s(), evaluation))
 
 
-def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
-    """Run (or resume) PPO fine-tuning; returns the path of the best checkpoint."""
-    start = time.monotonic()
+def _open_run(cfg: FinetuneConfig, resume: bool, start: float) -> _Run:
+    """The run's learner: restored from ``last.pt``, or new, with its config saved."""
     check_config(cfg)
     device = resolve_device(cfg.device, "device")
     torch.set_num_threads(cfg.threads)
@@ -148,6 +147,13 @@ def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
         save_config(cfg, Path(cfg.out))
         if learner.kit.bc_losses:  # the behaviour-cloned start, a baseline of its own
             run.save(bc_checkpoint(cfg.out))
+    return run
+
+
+def finetune(cfg: FinetuneConfig, resume: bool = False) -> Path:
+    """Run (or resume) PPO fine-tuning; returns the path of the best checkpoint."""
+    run = _open_run(cfg, resume, time.monotonic())
+    learner = run.learner
     logger = TensorboardLogger(exp_name="tensorboard", log_dir=cfg.out)
     for epoch, value in enumerate(learner.kit.bc_losses, 1):
         logger.log_scalar("bc/regression_loss", value, epoch)
