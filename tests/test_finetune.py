@@ -90,7 +90,7 @@ def test_background_validation_reads_and_chooses_as_the_training_process(
 ):
     """4 iterations validated at each: beside training (3 in the background pool, the last
     waited for) and in the training process give the same readings at the same steps, the same
-    best.pt and the same training."""
+    best.pt (its generator state too) and the same training."""
     submitted = []
     submit = BackgroundValidator.submit
     monkeypatch.setattr(BackgroundValidator, "submit", lambda self: submitted.append(submit(self)))
@@ -114,6 +114,7 @@ def test_background_validation_reads_and_chooses_as_the_training_process(
             a, b = (flatten(getattr(c, part)) for c in (ckpt, ckpt_0))
             assert a.keys() == b.keys(), name
             assert all(torch.equal(a[k], b[k]) for k in a), (name, part)
+        assert torch.equal(ckpt.rng["torch"], ckpt_0.rng["torch"]), name  # a resume draws alike
     assert not (runs["true"] / "checkpoints" / "validating.pt").exists()
 
 

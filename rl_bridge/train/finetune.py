@@ -232,8 +232,9 @@ class _Validations:
             self._record(results, counters["frames"], counters["iteration"], seconds, False)
             return
         self.run.save(self.snapshot)
-        self.background.submit()
         draw_as_a_validation_here(self.snapshot)
+        self.run.save(self.snapshot)  # again after the draws, the state an in-process best.pt holds
+        self.background.submit()
         self.pending = counters["frames"], counters["iteration"], self.run.elapsed_s()
         if last:
             self._take()
