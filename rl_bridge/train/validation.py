@@ -93,10 +93,6 @@ class BackgroundValidator:
     def started(self) -> bool:
         return self._pool is not None
 
-    @property
-    def pending(self) -> bool:
-        return bool(self._parts)
-
     def submit(self) -> None:
         """Validate ``snapshot`` (written by the caller; left alone until ``result``)."""
         assert not self._parts, "one validation at a time: take the last one's result first"
