@@ -65,6 +65,14 @@ class PlannerConfig:
         choices=list(GENERATORS),
     )
     n_anchors: int = param(N_ANCHORS, "anchors K from k-means (the paper's best is 60)", ge=1)
+    stop_anchors: int = param(
+        0,
+        "of the K anchors, how many are fitted to the demonstrated stops alone (plans whose "
+        "target speed is below stop_speed; geometric only): one k-means over all plans puts "
+        "no centre below 3 m/s",
+        ge=0,
+    )
+    stop_speed: float = param(2.0, "target speed [m/s] below which a plan is a stop", gt=0.0)
     n_steps: int = param(20, "chain steps from the start time to 0 when planning (paper: 20)", ge=1)
     beta_d: float = param(
         2.0, "VP schedule slope of beta(t) = beta_min + beta_d t (full, truncated: 19.9)", ge=0.0

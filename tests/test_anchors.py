@@ -52,3 +52,23 @@ def test_kmeans_recovers_separated_clusters() -> None:
     assert (matched - anchors).abs().max() < 0.1
     with pytest.raises(ValueError):
         fit_anchors(plans[:5], k=6)
+
+
+def test_stop_anchors_cover_a_rare_cluster_one_kmeans_merges() -> None:
+    """1 % of the plans at speed -3 (a stop): one k-means of 3 spends no centre on them, 1 of
+    the 3 fitted to the stops alone sits on them."""
+    gen = torch.Generator().manual_seed(4)
+    common = torch.randn(990, PLAN_DIM, generator=gen) * 0.3
+    common[:, 0] += 4.0 * (torch.arange(990) % 3)  # three common clusters far apart in x
+    stop = torch.randn(10, PLAN_DIM, generator=gen) * 0.05
+    stop[:, -1] -= 3.0
+    plans = torch.cat([common, stop])
+    is_stop = plans[:, -1] < -2.0
+    plain = fit_anchors(plans, k=3, seed=0, n_init=2)
+    with_stop = fit_anchors(plans, k=3, seed=0, n_init=2, stops=is_stop, n_stops=1)
+    assert plain[:, -1].min() > -1.0
+    assert with_stop.shape == (3, PLAN_DIM)
+    assert (with_stop[0] - stop.mean(0)).abs().max() < 0.1  # sorted by speed: the stop first
+    assert torch.equal(with_stop, fit_anchors(plans, 3, 0, 2, stops=is_stop, n_stops=1))
+    with pytest.raises(ValueError, match="2 stop anchors need at least 2 stops, got 1"):
+        fit_anchors(plans, k=3, stops=torch.arange(1000) == 0, n_stops=2)

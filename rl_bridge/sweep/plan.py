@@ -49,6 +49,8 @@ ADDED_DEFAULTS = {
     "planner.plan_space": "geometric",
     "planner.generator": "bridge",
     "planner.truncate_t": 0.05,
+    "planner.stop_anchors": 0,
+    "planner.stop_speed": 2.0,
     "anchor_rank": 1,
     "ego_motion_swap": 0.0,
     "reactions": False,

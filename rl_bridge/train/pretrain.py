@@ -101,8 +101,28 @@ def _build(cfg: PretrainConfig, train: TensorDict) -> BridgePlanner:
             f"config key 'planner.n_anchors': {k} anchors need at least as many training "
             f"frames, the dataset has {train.batch_size[0]}"
         )
-    anchors = fit_anchors(normalizer.normalize(targets), k, cfg.seed)
+    anchors = fit_anchors(normalizer.normalize(targets), k, cfg.seed, **_stops(cfg, targets))
     return BridgePlanner(cfg.planner, anchors, normalizer)
+
+
+def _stops(cfg: PretrainConfig, targets: torch.Tensor) -> dict:
+    """fit_anchors' stop arguments: which raw plans (N, D) are stops, and how many anchors."""
+    n_stops = cfg.planner.stop_anchors
+    if not n_stops:
+        return {}
+    if cfg.planner.plan_space != "geometric":
+        raise ConfigError(
+            "config key 'planner.stop_anchors' needs plan_space geometric (a target speed), "
+            f"got {cfg.planner.plan_space!r}; set it to 0"
+        )
+    stops = targets[:, -1] < cfg.planner.stop_speed
+    if not 0 < n_stops < cfg.planner.n_anchors or int(stops.sum()) < n_stops:
+        raise ConfigError(
+            f"config key 'planner.stop_anchors': {n_stops} must be below n_anchors "
+            f"({cfg.planner.n_anchors}) and at most the training plans below stop_speed "
+            f"{cfg.planner.stop_speed} m/s ({int(stops.sum())})"
+        )
+    return {"stops": stops, "n_stops": n_stops}
 
 
 def _warm_start(cfg: PretrainConfig) -> BridgePlanner:
