@@ -5,25 +5,25 @@
 # - pretraining: 5 epochs of one cosine cycle at batch 64 and lr 1e-3 (the default: 14 epochs
 #   at batch 256 and 2e-3), at one thread with no thread tuner, so the run is bit-reproducible.
 #   At batch 256, 5 epochs leave `stop-and-go` unfitted (52 %, 50 episodes); at batch 64 the
-#   same epochs make 4x the updates (validation top-1 0.91, `stop-and-go` 94 %).
-#   6 epochs fit `stop-and-go` (98 %) but wait behind `oncoming`'s platoon (48 %, over 30);
-#   batch 48 fits it (98 %, `oncoming` 18) but fine-tunes worse (`clear` 94, `abort` 88 after
-#   38,400 plans; validation `clear` 58, `abort` 86 at 25,600).
-#   Batch 56 fits it (98 %) and passes `oncoming` too (46 %).
-# - fine-tuning: 25,600 plans (the default: 96,000). From this planner the default recipe
-#   repaired `oncoming` and `abort` by 25,600 (validation 98 / 100 %) and no later validation
-#   to 64,000 scored higher, so a longer run ends with the same best.pt at more cost. With
-#   fine-tuning seed 1, 25,600 plans give `oncoming` 92 % (38,400: 94). The whole quickstart at
-#   seed 1 (other filter, pretraining and PPO draws) repairs later: `oncoming` 14 %, `abort` 0 at
-#   25,600 plans, 100 / 100 at 64,000, projected at about 4 more minutes on a normal day.
-#   At seed 2 neither budget repairs `abort` (validation 0 at 25,600, 14 at 64,000), and its
-#   imitation planner passes `oncoming` at 50 %: more plans alone would not meet the targets.
+#   same epochs make 4x the updates (validation top-1 0.91). 6 epochs, or batch 48 or 56, fit
+#   `stop-and-go` but wait behind `oncoming`'s platoon or fine-tune worse (docs/results.md).
+# - 3 of the 60 anchors fitted to the demonstrated stops (`stop_anchors`; the default pipeline:
+#   none): one k-means puts no anchor below 3 m/s, and this planner crept into a standing
+#   column from one (`stop-and-go` 90 / 88 / 100 % on seeds 0 / 1 / 2; with them 100 / 94 / 100).
+# - fine-tuning: 38,400 plans (the default: 96,000). With stop anchors the repair comes later
+#   than without: seed 0 validation `oncoming` / `abort` 80 / 52 at 25,600, 100 / 96 at 38,400.
+# On an AVX-512 CPU this config meets issue 35's quickstart targets on seed 0 (every figure) and
+# not on seeds 1 and 2 (imitation `oncoming` 46 / 56; `abort` fine-tuned to 84 on seed 2, and seed
+# 1 validation 0-20 % up to 38,400 plans); without the stop anchors and at 25,600 plans it met
+# them on none of the three.
 # Its results and wall time, from a fresh clone (seed 0): docs/results.md, "The quickstart".
 # Everything lands in `out`; running the command again resumes.
 out: runs/quickstart
 collect:
   families: [clear, parked, stop-and-go]
 pretrain:
+  planner:
+    stop_anchors: 3
   threads: 1
   adapt_threads: false
   optim:
@@ -36,7 +36,7 @@ dagger:
 finetune:
   collector:
     frames_per_batch: 640
-    total_frames: 25600
+    total_frames: 38400
 eval:
   episodes: 50
   # held-out families (abort-hard, oncoming-hard) are left to evaluate.py: they would add a third
