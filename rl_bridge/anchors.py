@@ -34,10 +34,7 @@ def fit_anchors(
     slowest anchor sits at 3-4 m/s and the bridge must carry a stop from there.
     """
     centres = _kmeans(plans, k - n_stops, seed, n_init, max_iter)
-    if n_stops:
-        if stops is None or int(stops.sum()) < n_stops:
-            found = 0 if stops is None else int(stops.sum())
-            raise ValueError(f"{n_stops} stop anchors need at least {n_stops} stops, got {found}")
+    if n_stops:  # too few stops: _kmeans says so
         centres = np.concatenate([_kmeans(plans[stops], n_stops, seed, n_init, max_iter), centres])
     order = np.lexsort((centres[:, -2], centres[:, -1]))
     return torch.from_numpy(centres[order]).float()

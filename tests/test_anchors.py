@@ -70,5 +70,5 @@ def test_stop_anchors_cover_a_rare_cluster_one_kmeans_merges() -> None:
     assert with_stop.shape == (3, PLAN_DIM)
     assert (with_stop[0] - stop.mean(0)).abs().max() < 0.1  # sorted by speed: the stop first
     assert torch.equal(with_stop, fit_anchors(plans, 3, 0, 2, stops=is_stop, n_stops=1))
-    with pytest.raises(ValueError, match="2 stop anchors need at least 2 stops, got 1"):
+    with pytest.raises(ValueError, match="k-means with k=2 needs at least 2 plans"):
         fit_anchors(plans, k=3, stops=torch.arange(1000) == 0, n_stops=2)

@@ -97,10 +97,18 @@ def test_stop_anchors_are_fitted_to_the_slow_plans(demos, tmp_path):
     plain = speeds("plain")
     stops = speeds("stops", "planner.stop_anchors=2", "planner.stop_speed=12")
     assert int((plain < 12).sum()) < 2 <= int((stops < 12).sum())
-    for bad, match in [
-        (["planner.stop_anchors=6"], r"'planner.stop_anchors': 6 must be below n_anchors \(6\)"),
-        (["planner.stop_anchors=2", "planner.stop_speed=1"], r"below stop_speed 1.0 m/s \(0\)"),
-        (["planner.stop_anchors=2", "planner.plan_space=temporal"], "needs plan_space geometric"),
-    ]:
+    for i, (bad, match) in enumerate(
+        [
+            (
+                ["planner.stop_anchors=6"],
+                r"'planner.stop_anchors': 6 must be below n_anchors \(6\)",
+            ),
+            (["planner.stop_anchors=2", "planner.stop_speed=1"], r"below stop_speed 1.0 m/s \(0\)"),
+            (
+                ["planner.stop_anchors=2", "planner.plan_space=temporal"],
+                "needs plan_space geometric",
+            ),
+        ]
+    ):
         with pytest.raises(ConfigError, match=match):
-            pretrain(_cfg(demos, tmp_path / f"bad{len(bad)}{match[:4]}", *bad))
+            pretrain(_cfg(demos, tmp_path / f"bad{i}", *bad))

@@ -116,7 +116,7 @@ def _stops(cfg: PretrainConfig, targets: torch.Tensor) -> dict:
             f"got {cfg.planner.plan_space!r}; set it to 0"
         )
     stops = targets[:, -1] < cfg.planner.stop_speed
-    if not 0 < n_stops < cfg.planner.n_anchors or int(stops.sum()) < n_stops:
+    if n_stops >= cfg.planner.n_anchors or int(stops.sum()) < n_stops:
         raise ConfigError(
             f"config key 'planner.stop_anchors': {n_stops} must be below n_anchors "
             f"({cfg.planner.n_anchors}) and at most the training plans below stop_speed "
