@@ -12,6 +12,10 @@
 # - one-thread-96k-sg20-wide: sg20 with `abort` replaced by abort-wide (the ego's start
 #   spread over pull-outs of 1.5-3.5 m and headings of 0-0.1 rad), since sg20's planners fail
 #   abort-hard by its start heading, which `abort` never shows.
+# - one-epoch-lr2e-4: the default with one PPO epoch per collected batch (10 minibatches of 64,
+#   not 2 x 10) at twice the actor's learning rate, so a plan moves the actor by about as much:
+#   half the learner's time (issue 36). One epoch at 1e-4 repaired seed 0 later (AVX-512 pairs
+#   of 2026-12-25, docs/results.md, "One PPO epoch").
 # Each seed costs about 17 min of fine-tuning alone (971-1,000 s: 150 iterations of 4.6 s and 8
 # validations of 36 s) and two evaluations (86-95 s imitation, 163-170 s fine-tuned, alone), once
 # its collection and pretraining exist. Run it in the background; re-run to resume.
@@ -25,6 +29,7 @@ variants:
   one-thread-96k-sg20: ["finetune.env.families=[oncoming, abort, clear, parked, stop-and-go]",
                         "finetune.env.weights=[0.35, 0.35, 0.05, 0.05, 0.2]"]
   one-thread-96k-sg20-wide: []  # the default since 2026-12-22
+  one-epoch-lr2e-4: [finetune.optim.epochs=1, finetune.optim.lr_actor=2.0e-4]
 seeds: [0, 1, 2]
 eval:
   episodes: 200
