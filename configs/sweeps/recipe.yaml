@@ -14,8 +14,9 @@
 #   abort-hard by its start heading, which `abort` never shows.
 # - one-epoch-lr2e-4: the default with one PPO epoch per collected batch (10 minibatches of 64,
 #   not 2 x 10) at twice the actor's learning rate, so a plan moves the actor by about as much:
-#   half the learner's time (issue 36). One epoch at 1e-4 repaired seed 0 later (AVX-512 pairs
-#   of 2026-12-25, docs/results.md, "One PPO epoch").
+#   half the learner's time (issue 36). Run with ATEN_CPU_CAPABILITY=avx2 (the records' kernels);
+#   on the same planners the default recipe was as good or better, so it is not the default
+#   (docs/results.md, "One PPO epoch per batch").
 # Each seed costs about 17 min of fine-tuning alone (971-1,000 s: 150 iterations of 4.6 s and 8
 # validations of 36 s) and two evaluations (86-95 s imitation, 163-170 s fine-tuned, alone), once
 # its collection and pretraining exist. Run it in the background; re-run to resume.
