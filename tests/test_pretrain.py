@@ -87,7 +87,7 @@ def test_a_resume_with_another_network_names_the_keys_that_differ(demos, tmp_pat
 
 def test_stop_anchors_are_fitted_to_the_slow_plans(demos, tmp_path):
     """Speeds are 20 +- 5 m/s here: with 2 stop anchors below 12 m/s two anchors sit among the
-    few plans that slow (one k-means of 6 puts fewer there); a bad count names the key."""
+    few plans that slow (one k-means of 6 puts fewer there)."""
 
     def speeds(run: str, *extra: str) -> torch.Tensor:
         ckpt = load_checkpoint(pretrain(_cfg(demos, tmp_path / run, "optim.epochs=1", *extra)))
@@ -97,18 +97,16 @@ def test_stop_anchors_are_fitted_to_the_slow_plans(demos, tmp_path):
     plain = speeds("plain")
     stops = speeds("stops", "planner.stop_anchors=2", "planner.stop_speed=12")
     assert int((plain < 12).sum()) < 2 <= int((stops < 12).sum())
-    for i, (bad, match) in enumerate(
-        [
-            (
-                ["planner.stop_anchors=6"],
-                r"'planner.stop_anchors': 6 must be below n_anchors \(6\)",
-            ),
-            (["planner.stop_anchors=2", "planner.stop_speed=1"], r"below stop_speed 1.0 m/s \(0\)"),
-            (
-                ["planner.stop_anchors=2", "planner.plan_space=temporal"],
-                "needs plan_space geometric",
-            ),
-        ]
-    ):
-        with pytest.raises(ConfigError, match=match):
-            pretrain(_cfg(demos, tmp_path / f"bad{i}", *bad))
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        (["planner.stop_anchors=6"], r"'planner.stop_anchors': 6 must be below n_anchors \(6\)"),
+        (["planner.stop_anchors=2", "planner.stop_speed=1"], r"below stop_speed 1.0 m/s \(0\)"),
+        (["planner.stop_anchors=2", "planner.plan_space=temporal"], "needs plan_space geometric"),
+    ],
+)
+def test_a_bad_stop_anchor_config_names_the_key(demos, tmp_path, bad, match):
+    with pytest.raises(ConfigError, match=match):
+        pretrain(_cfg(demos, tmp_path / "run", *bad))
