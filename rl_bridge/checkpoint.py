@@ -14,6 +14,7 @@ kill mid-write leaves the previous checkpoint intact; a write that fails (a full
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
 import random
@@ -231,6 +232,12 @@ def same_architecture(ckpt: Checkpoint, key: str, current: dict) -> Iterator[Non
             "--resume: the checkpoint's network differs from this config's: "
             + ("; ".join(differ) or "its parameters do not match")
         ) from None
+
+
+def file_digest(path: str | Path) -> str:
+    """sha256 of a checkpoint file: which planner an evaluation read, where a stage's key says
+    only which config made it."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def finished(last: str | Path, counter: str, target: int) -> bool:

@@ -22,7 +22,7 @@ from envs import FAMILIES
 from envs.baselines import expert_planner
 from envs.metrics import markdown_table
 from envs.rollout import evaluate
-from rl_bridge.checkpoint import finished
+from rl_bridge.checkpoint import file_digest, finished
 from rl_bridge.collect import CollectConfig, collect_demos, episode_seeds
 from rl_bridge.config import param, save_config
 from rl_bridge.dagger import DaggerConfig, check_families, dagger, final_checkpoint
@@ -122,15 +122,17 @@ def evaluate_planner(spec: str, cfg: PipelineEvalConfig, path: Path) -> dict:
     an existing file is the finished evaluation, read back instead of run again."""
     if path.is_file():
         return json.loads(path.read_text())["results"]
+    extra = {}
     if spec == "expert":
         factory = expert_planner
     else:
+        extra["checkpoint_sha256"] = file_digest(spec)
         if cfg.anchor_rank != 1:  # refused here, clearly, rather than in every worker
             check_anchor_rank(load_actor(spec), cfg.anchor_rank, spec)
         factory = functools.partial(CheckpointPlanner, spec, cfg.anchor_rank)
     start = time.monotonic()
     results = evaluate(factory, cfg.families, cfg.episodes, workers=cfg.workers)
-    write_json(path, result_payload(spec, results, time.monotonic() - start))
+    write_json(path, result_payload(spec, results, time.monotonic() - start, **extra))
     return results
 
 

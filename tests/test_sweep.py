@@ -4,6 +4,7 @@ interruption, and an aggregate that matches the per-run results."""
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,13 +21,15 @@ from rl_bridge.report.sweep import (
     aggregate_runs,
     bootstrap_interval,
     seed_curves,
+    summary_table,
     sweep_cost_s,
     write_sweep_report,
 )
 from rl_bridge.report.sweep_runs import load_runs
 from rl_bridge.sweep import SweepConfig, plan_sweep, run_sweep
 from rl_bridge.sweep.ledger import record as ledger_record
-from rl_bridge.sweep.local import sweep_status
+from rl_bridge.sweep.ledger import record_path
+from rl_bridge.sweep.local import restore_runs, sweep_status
 from rl_bridge.sweep.plan import _content
 
 # the module-scoped fixtures are built once per process: its tests share one xdist worker
@@ -323,6 +326,86 @@ def test_a_ledger_restores_finished_runs_without_their_stages(sweep, tmp_path):
     broken.write_text("{")
     with pytest.raises(UserError, match="not a readable ledger record"):
         run_sweep(_cfg(tmp_path / "again", f"ledger={ledger}"), runner=_refuse)
+
+
+def _recorded(out: Path, ledger: Path) -> None:
+    for run in plan_sweep(_cfg(out)):
+        ledger_record(run, ledger)
+
+
+def test_two_draws_of_one_stage_key_are_two_planners(sweep, tmp_path):
+    """Pretraining's thread tuner or another CPU draws another planner from one stage key: the
+    records of each draw come back as their own, and the summary joins no two draws in a row."""
+    out, _ = sweep
+    ledger = tmp_path / "ledger"
+    _recorded(out, ledger)
+    drawn = {}
+    for seed in (0, 1):  # il0's records hold another draw of each seed's shared pretraining
+        path = ledger / "il0" / f"seed_{seed}.json"
+        entry = json.loads(path.read_text())
+        clear = entry["evals"]["pretrained"]["results"]["clear"]
+        clear["success_rate"] = drawn[seed] = 25.0 if clear["success_rate"] != 25.0 else 75.0
+        path.write_text(json.dumps(entry))
+    fresh = tmp_path / "fresh"
+    run_sweep(_cfg(fresh, f"ledger={ledger}"), runner=_refuse, log=lambda line: None)
+    agg = aggregate_runs(load_runs(fresh))
+    ours = agg["il0"]["planners"]["pretrained"]["clear"]["success_rate"]["per_seed"]
+    theirs = aggregate_runs(load_runs(out))["il1"]["planners"]["pretrained"]["clear"]
+    assert ours == {str(s): v for s, v in drawn.items()}
+    assert agg["il1"]["planners"]["pretrained"]["clear"] == theirs
+    rows = [line.split(" | ")[0] for line in summary_table(agg).splitlines()[2:]]
+    assert rows == [
+        "| il1, pretrained",
+        "| il1, finetuned",
+        "| il0, pretrained",
+        "| il0, finetuned",
+    ]
+
+
+def test_a_planner_made_again_is_evaluated_again(sweep, tmp_path):
+    """A record's evaluation of a checkpoint that is not on disk as it evaluated it (another
+    file there, or a stage still to run) is restored beside the planned file, which stays free
+    for the planner the sweep evaluates; the record's own checkpoint takes the planned file."""
+    out, _ = sweep
+    ledger = tmp_path / "ledger"
+    _recorded(out, ledger)
+
+    def restored_where(directory: Path) -> dict[str, bool]:
+        runs = plan_sweep(_cfg(directory))
+        restored = restore_runs(runs, ledger)
+        where = {}
+        for run in restored:
+            manifest = json.loads((run.directory / "run.json").read_text())
+            at = Path(manifest["eval"]["pretrained"])
+            where[run.label] = at == run.evals["pretrained"][1]
+            results = json.loads(at.read_text())["results"]
+            assert (
+                results
+                == json.loads(record_path(run, ledger).read_text())["evals"]["pretrained"][
+                    "results"
+                ]
+            )
+        return where
+
+    same = tmp_path / "same"  # the recorded stages on disk
+    shutil.copytree(out / "stages", same / "stages", ignore=shutil.ignore_patterns("eval"))
+    assert set(restored_where(same).values()) == {True}
+    other = tmp_path / "other"  # seed 0's pretraining on disk is another file
+    shutil.copytree(out / "stages", other / "stages", ignore=shutil.ignore_patterns("eval"))
+    seed0 = plan_sweep(_cfg(other))[0]
+    with open(seed0.evals["pretrained"][0], "ab") as checkpoint:
+        checkpoint.write(b"another draw")
+    where = restored_where(other)
+    assert where == {
+        "il1 seed 0": False,
+        "il1 seed 1": True,
+        "il0 seed 0": False,
+        "il0 seed 1": True,
+    }
+    assert not seed0.evals["pretrained"][1].exists()
+    (ledger / "il0" / "seed_1.json").unlink()  # il0 seed 1 runs here, its pretraining with it
+    where = restored_where(tmp_path / "empty")
+    assert where == {"il1 seed 0": True, "il1 seed 1": False, "il0 seed 0": True}
 
 
 def test_a_dry_run_says_what_each_run_needs_and_writes_nothing(sweep, tmp_path):

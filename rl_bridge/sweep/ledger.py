@@ -8,13 +8,21 @@ and evaluation keys is restored from the ledger instead of run: its evaluations 
 ``run.json`` (with the curves) are written where a finished run keeps them, so the report reads
 both alike. A record whose keys differ (a default changed since) is stale and the run is done
 again.
+
+A stage's key names its config, not its result: pretraining's thread tuner and another CPU's
+kernels draw another planner from one config. So two records of one key may hold two planners,
+and a stage run again here is another draw than the records of its key. A record's evaluation
+then goes to a file of its own (``draw_path``), and neither is shown as the other.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+from collections.abc import Collection
 from pathlib import Path
 
+from rl_bridge.checkpoint import file_digest
 from rl_bridge.errors import UserError
 from rl_bridge.pipeline import write_json
 from rl_bridge.report.sweep_runs import finetune_curves
@@ -48,7 +56,12 @@ def record(run: Run, ledger: Path) -> Path:
         "stage_wall_s": manifest["stage_wall_s"],
         "finetune_plans": manifest["finetune_plans"],
         "evals": {
-            n: {"results": e["results"], "wall_s": e.get("wall_s"), "kernels": e.get("kernels")}
+            n: {
+                "results": e["results"],
+                "wall_s": e.get("wall_s"),
+                "kernels": e.get("kernels"),
+                "checkpoint_sha256": e.get("checkpoint_sha256"),
+            }
             for n, e in evals.items()
         },
         "finetune_curves": {t: [x.tolist(), y.tolist()] for t, (x, y) in curves.items()},
@@ -71,14 +84,50 @@ def matching_record(run: Run, ledger: Path) -> dict | None:
     return None if stale else entry
 
 
-def restore(run: Run, ledger: Path) -> dict | None:
-    """Write a run's evaluations from its ledger record; returns the record, or None when there
-    is none or it is stale (the caller writes the run's ``run.json``, curves included)."""
+def draw_path(path: Path, results: dict) -> Path:
+    """The file of a record's evaluation that its planned file cannot hold: named by its results,
+    so the records of one planner share it and the table's rows still join them."""
+    digest = hashlib.sha256(json.dumps(results, sort_keys=True).encode()).hexdigest()[:12]
+    return path.with_name(f"{path.stem}-draw-{digest}{path.suffix}")
+
+
+def _holds(path: Path, results: dict) -> bool:
+    try:
+        return json.loads(path.read_text())["results"] == results
+    except (OSError, json.JSONDecodeError, KeyError, TypeError):
+        return False
+
+
+def _another_checkpoint(spec: str, saved: dict) -> bool:
+    """Whether the checkpoint on disk is not the one the record evaluated (records from before
+    2026-12-25 do not say which one that was)."""
+    digest = saved.get("checkpoint_sha256")
+    return digest is not None and Path(spec).is_file() and file_digest(spec) != digest
+
+
+def restore(
+    run: Run, ledger: Path, redrawn: Collection[str] = ()
+) -> tuple[dict, dict[str, Path]] | None:
+    """Write a run's evaluations from its ledger record; returns the record and each
+    evaluation's file, or None when there is none or it is stale (the caller writes the run's
+    ``run.json``, curves included). An evaluation goes to its planned file unless that file
+    holds other results, or its checkpoint is another than the record's or one this sweep
+    writes again (``redrawn``): then to ``draw_path``, and the planned file is left to an
+    evaluation of the checkpoint there."""
     entry = matching_record(run, ledger)
     if entry is None:
         return None
-    for name, (spec, eval_path) in run.evals.items():
-        if not eval_path.is_file():
-            saved = entry["evals"][name]
-            write_json(eval_path, {"planner": spec, **saved})
-    return entry
+    paths = {}
+    for name, (spec, planned) in run.evals.items():
+        saved = entry["evals"][name]
+        path = planned
+        if (
+            spec in redrawn
+            or _another_checkpoint(spec, saved)
+            or (planned.is_file() and not _holds(planned, saved["results"]))
+        ):
+            path = draw_path(planned, saved["results"])
+        if not path.is_file():
+            write_json(path, {"planner": spec, **saved})
+        paths[name] = path
+    return entry, paths

@@ -67,10 +67,15 @@ def _fine_tuning_plans(stage: Stage) -> int | None:
     return int(load_checkpoint(last).counters["frames"]) if last.exists() else None
 
 
-def write_manifest(run: Run, restored: dict | None = None) -> None:
+def write_manifest(
+    run: Run, restored: dict | None = None, evals: dict[str, Path] | None = None
+) -> None:
     """The run's ``config.yaml`` and ``run.json`` (stages, their wall times, plans, evaluations);
-    ``restored``: the ledger record the run was restored from, whose times and plans it keeps."""
+    ``restored``: the ledger record the run was restored from, whose times and plans it keeps;
+    ``evals``: where its evaluations are, when not where the plan put them."""
     save_config(run.config, run.directory)
+    if evals is None:
+        evals = {name: path for name, (_, path) in run.evals.items()}
     if restored is None:
         ft = next((s for s in run.stages if s.name == "finetune"), None)
         wall = {s.name: _stage_times(s) for s in run.stages}
@@ -83,8 +88,8 @@ def write_manifest(run: Run, restored: dict | None = None) -> None:
         "stages": {s.name: {"dir": str(s.out), "key": s.key} for s in run.stages},
         "stage_wall_s": wall,
         "finetune_plans": plans,
-        "eval": {name: str(path) for name, (_, path) in run.evals.items()},
-        "done": all(path.is_file() for _, path in run.evals.values()),
+        "eval": {name: str(path) for name, path in evals.items()},
+        "done": all(path.is_file() for path in evals.values()),
         "restored_from_ledger": restored is not None,
     }
     if restored is not None:  # no TensorBoard logs to read them from
@@ -95,12 +100,22 @@ def write_manifest(run: Run, restored: dict | None = None) -> None:
 
 def restore_runs(runs: list[Run], ledger: Path) -> list[Run]:
     """The runs the ledger holds a matching record of, each restored (its manifest written from
-    the record, as if it had run here)."""
+    the record, as if it had run here). A checkpoint that a run still to run writes is
+    another draw than the records' evaluations of it, which go to files of their own."""
+    to_run = [run for run in runs if matching_record(run, ledger) is None]
+    redrawn = {
+        spec
+        for run in to_run
+        for spec, _ in run.evals.values()
+        for stage in run.stages
+        if Path(spec).is_relative_to(stage.out) and not stage_done(stage.name, stage.cfg)
+    }
     restored = []
     for run in runs:
-        entry = ledger_restore(run, ledger)
-        if entry is not None:
-            write_manifest(run, restored=entry)
+        got = ledger_restore(run, ledger, redrawn)
+        if got is not None:
+            entry, evals = got
+            write_manifest(run, restored=entry, evals=evals)
             restored.append(run)
     return restored
 
