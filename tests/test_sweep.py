@@ -362,7 +362,7 @@ def test_two_draws_of_one_stage_key_are_two_planners(sweep, tmp_path):
     ]
 
 
-def test_a_planner_made_again_is_evaluated_again(sweep, tmp_path):
+def test_a_record_of_another_checkpoint_leaves_the_planned_file_free(sweep, tmp_path):
     """A record's evaluation of a checkpoint that is not on disk as it evaluated it (another
     file there, or a stage still to run) is restored beside the planned file, which stays free
     for the planner the sweep evaluates; the record's own checkpoint takes the planned file."""

@@ -17,7 +17,6 @@ then goes to a file of its own (``draw_path``), and neither is shown as the othe
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Collection
 from pathlib import Path
@@ -25,7 +24,9 @@ from pathlib import Path
 from rl_bridge.checkpoint import file_digest
 from rl_bridge.errors import UserError
 from rl_bridge.pipeline import write_json
+from rl_bridge.report import load_result
 from rl_bridge.report.sweep_runs import finetune_curves
+from rl_bridge.sweep.plan import digest
 from rl_bridge.sweep.runs import Run
 
 LEDGER_VERSION = 1
@@ -87,36 +88,22 @@ def matching_record(run: Run, ledger: Path) -> dict | None:
 def draw_path(path: Path, results: dict) -> Path:
     """The file of a record's evaluation that its planned file cannot hold: named by its results,
     so the records of one planner share it and the table's rows still join them."""
-    digest = hashlib.sha256(json.dumps(results, sort_keys=True).encode()).hexdigest()[:12]
-    return path.with_name(f"{path.stem}-draw-{digest}{path.suffix}")
-
-
-def _holds(path: Path, results: dict) -> bool:
-    try:
-        return json.loads(path.read_text())["results"] == results
-    except (OSError, json.JSONDecodeError, KeyError, TypeError):
-        return False
+    return path.with_name(f"{path.stem}-draw-{digest(results)}{path.suffix}")
 
 
 def _another_checkpoint(spec: str, saved: dict) -> bool:
     """Whether the checkpoint on disk is not the one the record evaluated (records from before
     2026-12-25 do not say which one that was)."""
-    digest = saved.get("checkpoint_sha256")
-    return digest is not None and Path(spec).is_file() and file_digest(spec) != digest
+    recorded = saved.get("checkpoint_sha256")
+    return recorded is not None and Path(spec).is_file() and file_digest(spec) != recorded
 
 
-def restore(
-    run: Run, ledger: Path, redrawn: Collection[str] = ()
-) -> tuple[dict, dict[str, Path]] | None:
-    """Write a run's evaluations from its ledger record; returns the record and each
-    evaluation's file, or None when there is none or it is stale (the caller writes the run's
-    ``run.json``, curves included). An evaluation goes to its planned file unless that file
-    holds other results, or its checkpoint is another than the record's or one this sweep
-    writes again (``redrawn``): then to ``draw_path``, and the planned file is left to an
-    evaluation of the checkpoint there."""
-    entry = matching_record(run, ledger)
-    if entry is None:
-        return None
+def restore(run: Run, entry: dict, redrawn: Collection[str] = ()) -> dict[str, Path]:
+    """Write a run's evaluations from its ledger record (``matching_record``); returns each
+    evaluation's file (the caller writes the run's ``run.json``, curves included). An
+    evaluation goes to its planned file unless that file holds other results, or its checkpoint
+    is another than the record's or one this sweep writes again (``redrawn``): then to
+    ``draw_path``, and the planned file is left to an evaluation of the checkpoint there."""
     paths = {}
     for name, (spec, planned) in run.evals.items():
         saved = entry["evals"][name]
@@ -124,10 +111,10 @@ def restore(
         if (
             spec in redrawn
             or _another_checkpoint(spec, saved)
-            or (planned.is_file() and not _holds(planned, saved["results"]))
+            or (planned.is_file() and load_result(planned).results != saved["results"])
         ):
             path = draw_path(planned, saved["results"])
         if not path.is_file():
             write_json(path, {"planner": spec, **saved})
         paths[name] = path
-    return entry, paths
+    return paths

@@ -102,19 +102,19 @@ def restore_runs(runs: list[Run], ledger: Path) -> list[Run]:
     """The runs the ledger holds a matching record of, each restored (its manifest written from
     the record, as if it had run here). A checkpoint that a run still to run writes is
     another draw than the records' evaluations of it, which go to files of their own."""
-    to_run = [run for run in runs if matching_record(run, ledger) is None]
+    entries = [matching_record(run, ledger) for run in runs]
     redrawn = {
         spec
-        for run in to_run
+        for run, entry in zip(runs, entries, strict=True)
+        if entry is None
         for spec, _ in run.evals.values()
         for stage in run.stages
         if Path(spec).is_relative_to(stage.out) and not stage_done(stage.name, stage.cfg)
     }
     restored = []
-    for run in runs:
-        got = ledger_restore(run, ledger, redrawn)
-        if got is not None:
-            entry, evals = got
+    for run, entry in zip(runs, entries, strict=True):
+        if entry is not None:
+            evals = ledger_restore(run, entry, redrawn)
             write_manifest(run, restored=entry, evals=evals)
             restored.append(run)
     return restored

@@ -108,7 +108,8 @@ class SweepConfig:
     )
 
 
-def _digest(*parts: Any) -> str:
+def digest(*parts: Any) -> str:
+    """12 hex digits of sha256 over the parts' JSON: stage keys, and the ledger's draw files."""
     text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
@@ -144,7 +145,7 @@ def _stage_key(cfg: Any, upstream: str) -> str:
     content = {k: v for k, v in _content(cfg).items() if k not in PATH_KEYS}
     for key in RUNTIME_KEYS:
         _drop(content, key)
-    return _digest(content, upstream)
+    return digest(content, upstream)
 
 
 def run_config(cfg: SweepConfig, variant: str, seed: int) -> PipelineConfig:
@@ -193,7 +194,7 @@ def plan_run(cfg: SweepConfig, variant: str, seed: int) -> Run:
     ]
     rank = pipe.eval.anchor_rank
     eval_cfg = cfg.eval if rank == 1 else replace(cfg.eval, anchor_rank=rank)
-    k_eval = _digest(_content(eval_cfg))
+    k_eval = digest(_content(eval_cfg))
     finetuned = Path(ft.out) / "checkpoints" / "best.pt"
     evals = {
         "pretrained": (str(imitation), store / "eval" / f"{k_imitation}-{k_eval}.json"),
